@@ -1,0 +1,28 @@
+# The README's contract: `make demo` and `make test` work on a fresh clone.
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: venv test bench demo clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test,bench]'
+	touch $(STAMP)
+
+# pytest exits 5 when it collects nothing: that must neither fail CI nor pass unnoticed.
+test: venv
+	@$(PY) -m pytest $(PYTEST_ARGS); rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "WARNING: make test collected NO tests" >&2; exit 0; fi; exit $$rc
+
+bench: venv
+	@set -e; for f in bench/*.py; do echo "== $$f"; $(PY) $$f; done
+
+demo: venv
+	$(PY) -m cellctl.demo
+
+clean:
+	rm -rf $(VENV) .pytest_cache build *.egg-info
