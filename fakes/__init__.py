@@ -1,0 +1,1 @@
+"""Hardware fakes that speak the real protocols; tests and the fake cell use them. cellctl never imports this."""
