@@ -1,0 +1,90 @@
+"""The robot section and the robot profiles (``config/robots/*.yaml``)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field, PrivateAttr, model_validator
+
+from .base import PositiveFloat, Strict
+
+__all__ = ["DHParameters", "JointLimits", "RobotProfile", "RobotConfig"]
+
+Six = Annotated[list[float], Field(min_length=6, max_length=6)]
+
+
+class DHParameters(Strict):
+    """Standard (distal) Denavit–Hartenberg parameters, UR's published convention, SI units."""
+
+    d: Six
+    a: Six
+    alpha: Six
+
+
+class JointLimits(Strict):
+    position_min: Six
+    position_max: Six
+    velocity: Six  # rad/s
+    acceleration: Six  # rad/s²
+    jerk: Six  # rad/s³, for the jerk-limited servo stream
+
+    @model_validator(mode="after")
+    def _signs(self) -> "JointLimits":
+        errors = []
+        for name in ("velocity", "acceleration", "jerk"):
+            for i, v in enumerate(getattr(self, name)):
+                if v <= 0:
+                    errors.append(f"{name}[{i}] = {v} must be > 0")
+        for i, (lo, hi) in enumerate(zip(self.position_min, self.position_max)):
+            if lo >= hi:
+                errors.append(f"position_min[{i}] = {lo} must be below position_max[{i}] = {hi}")
+        if errors:
+            raise ValueError("; ".join(errors))
+        return self
+
+
+class RobotProfile(Strict):
+    """One arm model: its kinematics, limits and controller (a file in ``config/robots/``)."""
+
+    name: str
+    model: Literal["UR10", "UR10e"]
+    series: Literal["cb3", "e-series"]
+    controller_version: Annotated[str, Field(pattern=r"^\d+\.\d+\.\d+(\.\d+)?$")]
+    control_frequency_hz: Literal[125, 500]
+    dh: DHParameters
+    limits: JointLimits
+    reach_m: PositiveFloat
+    payload_kg: PositiveFloat
+
+    @model_validator(mode="after")
+    def _frequency_matches_series(self) -> "RobotProfile":
+        want = 125 if self.series == "cb3" else 500
+        if self.control_frequency_hz != want:
+            raise ValueError(f"control_frequency_hz {self.control_frequency_hz} does not match series "
+                             f"{self.series!r} ({want} Hz)")
+        return self
+
+
+class RobotConfig(Strict):
+    """The cell's arm: which profile, where its controller is, and the link's timings."""
+
+    profile: str  # a name in config/robots/ (without .yaml) or a path to a profile file
+    host: str = "127.0.0.1"
+    frequency_hz: Annotated[float, Field(gt=0, le=500)] | None = None  # None: the profile's rate
+    connect_timeout_s: PositiveFloat = 5.0
+    state_timeout_s: PositiveFloat = 0.1  # watchdog: no state for this long is a fault
+    state_latency_s: Annotated[float, Field(ge=0, le=0.1)] = 0.002  # receive time minus this = state time
+    home_q: Six = Field(default_factory=lambda: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+
+    _spec: RobotProfile | None = PrivateAttr(default=None)
+
+    @property
+    def spec(self) -> RobotProfile:
+        """The loaded profile (set by :func:`cellctl.config.load_cell_config`)."""
+        if self._spec is None:
+            raise RuntimeError("robot profile not loaded: use cellctl.config.load_cell_config")
+        return self._spec
+
+    @property
+    def rate_hz(self) -> float:
+        return float(self.frequency_hz or self.spec.control_frequency_hz)

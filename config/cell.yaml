@@ -1,0 +1,47 @@
+# The simulated cell (the fakes of `python -m fakes`): a complete, valid default.
+# Units are SI; transforms are translation [m] + rotation vector [rad] (cellctl.geometry's convention).
+robot:
+  profile: ur10              # config/robots/ur10.yaml
+  host: 127.0.0.2            # the fake controller (ur_rtde has fixed ports: fakes bind their own address)
+  connect_timeout_s: 5.0
+  state_timeout_s: 0.1
+  state_latency_s: 0.002
+  home_q: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+
+camera:
+  resolution: [346, 260]
+  calibration: camera/davis346-6mm.json   # DAVIS346, fx = fy = 320 px (5.9 mm lens): 75 mm hole standoff and ~0.5 m scans
+  link: {kind: network, host: 127.0.0.1, port: 7777}
+  latency_s: 0.0005
+  liveness_timeout_s: 0.5
+
+hand_eye:
+  E_T_C: {translation: [0.0, -0.080, 0.120], rotation: [0.0, 0.0, 0.0]}
+  E_T_S: {translation: [0.0, 0.0, 0.250], rotation: [0.0, 0.0, 0.0]}
+  E_T_D: {translation: [0.0085, 0.0, 0.250], rotation: [0.0, 0.0, 0.0]}
+
+drill:
+  port: /tmp/cellctl-drill.pty     # the fake publishes its pty path here
+  baudrate: 115200
+  slave_id: 1
+  comm_timeout_ms: 500
+  poll_period_s: 0.01
+
+mandrel:
+  interface: socketcand
+  channel: can0
+  host: 127.0.0.1
+  port: 29536
+  node_id: 0x21
+  eds: eds/mandrel.eds
+
+process:
+  standoff_m: 0.075
+  hole_diameter_m: 0.0048
+  drill: {nutplate_offset_m: 0.0085, depth_m: 0.006}
+
+journal:
+  path: /tmp/cellctl/journal.sqlite
+
+api:
+  socket_path: /tmp/cellctl/cellctl.sock
