@@ -1,0 +1,1 @@
+"""One driver per device, each behind a small typed interface (see :mod:`.base`)."""
