@@ -12,7 +12,7 @@ expressed in base axes (pinocchio's LOCAL_WORLD_ALIGNED — what RTDE reports as
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, Mapping
+from typing import Iterator, Literal, Mapping
 
 import numpy as np
 import pinocchio as pin
@@ -131,9 +131,9 @@ class UrKinematics:
         self._check_reach(goal, fid)
         best: Array | None = None
         singular = False
-        rng = np.random.default_rng(abs(hash(T.round(9).tobytes())) % (2**32))
-        seeds = [seed] + [self._random_q(rng) for _ in range(opt.restarts)]
-        for k, s in enumerate(seeds):
+        tried = 0
+        for k, s in enumerate(self._seeds(seed, T, opt.restarts)):
+            tried += 1
             q, sigma = self._dls(goal, fid, s, opt)
             if q is None:
                 singular = singular or sigma < opt.singular_sigma
@@ -146,23 +146,23 @@ class UrKinematics:
             if singular:
                 raise SingularityError(f"the pose is reachable only at a singular configuration of {frame}")
             raise UnreachableError(f"no joint solution within the joint limits reaches the {frame} pose "
-                                   f"{np.round(T[:3, 3], 4).tolist()} (tried {len(seeds)} seeds)")
+                                   f"{np.round(T[:3, 3], 4).tolist()} (tried {tried} seeds)")
         return best
 
     def _dls(self, goal: pin.SE3, fid: int, q0: Array, opt: IkOptions) -> tuple[Array | None, float]:
         """One damped-least-squares descent; the converged joints (or None) and σ_min of J at the end."""
         q = q0.copy()
         lam = opt.damping
+        eye = np.eye(6)
         for _ in range(opt.max_iterations):
             pin.framesForwardKinematics(self.model, self.data, q)
-            err = pin.log6(self.data.oMf[fid].actInv(goal)).vector
-            if np.linalg.norm(err) < opt.tolerance:
+            iMd = self.data.oMf[fid].actInv(goal)  # current⁻¹ · goal
+            err = pin.log6(iMd).vector
+            if err @ err < opt.tolerance ** 2:
                 break
             J = pin.computeFrameJacobian(self.model, self.data, q, fid, pin.ReferenceFrame.LOCAL)
-            Jlog = pin.Jlog6(self.data.oMf[fid].actInv(goal))
-            Je = Jlog @ J
-            dq = np.linalg.solve(Je.T @ Je + lam * np.eye(6), Je.T @ err)
-            q = q + dq
+            Je = -pin.Jlog6(iMd.inverse()) @ J  # d err / d q
+            q = q - Je.T @ np.linalg.solve(Je @ Je.T + lam * eye, err)
             # keep angles in the limits by wrapping whole turns where that is possible
             q = np.where(q > self.q_max, q - 2 * np.pi, q)
             q = np.where(q < self.q_min, q + 2 * np.pi, q)
@@ -191,10 +191,14 @@ class UrKinematics:
             raise UnreachableError(f"pose at {np.round(goal.translation, 4).tolist()} is {dist:.3f} m from the "
                                    f"shoulder, beyond the arm's reach of {arm + tip_len:.3f} m")
 
-    def _random_q(self, rng: np.random.Generator) -> Array:
+    def _seeds(self, seed: Array, T: Array, restarts: int) -> Iterator[Array]:
+        """The caller's seed, then deterministic pseudo-random seeds (the same target gives the same ones)."""
+        yield seed
+        rng = np.random.default_rng(abs(hash(T.round(9).tobytes())) % (2**32))
         lo = np.maximum(self.q_min, -np.pi)
         hi = np.minimum(self.q_max, np.pi)
-        return rng.uniform(lo, hi)
+        for _ in range(restarts):
+            yield rng.uniform(lo, hi)
 
 
 def _rot_x(alpha: float) -> Array:

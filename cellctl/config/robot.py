@@ -11,6 +11,7 @@ from .base import PositiveFloat, Strict
 __all__ = ["DHParameters", "JointLimits", "RobotProfile", "RobotConfig"]
 
 Six = Annotated[list[float], Field(min_length=6, max_length=6)]
+SixPositive = Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=6, max_length=6)]
 
 
 class DHParameters(Strict):
@@ -24,17 +25,13 @@ class DHParameters(Strict):
 class JointLimits(Strict):
     position_min: Six
     position_max: Six
-    velocity: Six  # rad/s
-    acceleration: Six  # rad/s²
-    jerk: Six  # rad/s³, for the jerk-limited servo stream
+    velocity: SixPositive  # rad/s
+    acceleration: SixPositive  # rad/s²
+    jerk: SixPositive  # rad/s³, for the jerk-limited servo stream
 
     @model_validator(mode="after")
-    def _signs(self) -> "JointLimits":
+    def _ordered(self) -> "JointLimits":
         errors = []
-        for name in ("velocity", "acceleration", "jerk"):
-            for i, v in enumerate(getattr(self, name)):
-                if v <= 0:
-                    errors.append(f"{name}[{i}] = {v} must be > 0")
         for i, (lo, hi) in enumerate(zip(self.position_min, self.position_max)):
             if lo >= hi:
                 errors.append(f"position_min[{i}] = {lo} must be below position_max[{i}] = {hi}")
