@@ -1,0 +1,161 @@
+"""The incremental event simulator: adaptive render steps + the pixel model, in simulated seconds.
+
+``EventSimulator.advance(t_end)`` renders the scene along the trajectory and returns the events of
+``[t, t_end)`` as dv's structured array (camera-clock microseconds).  Used offline
+(:func:`fakes.davis.offline.simulate`) and by the DV network server in real time.
+
+Render steps are chosen adaptively (ESIM's idea): each global step is as long as possible (at most
+``max_step_s``) while no scene point moves by more than ``max_flow_px`` in the image; then every pixel
+whose log intensity changed by more than ``max_dlog`` (a fraction of C) within that step is re-rendered
+at 2, 4, … 32 sub-steps, so that no pixel's log intensity moves by more than about ``max_dlog`` between
+samples.  Event times are interpolated linearly within the (sub-)step (see :mod:`.sensor`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .render import Renderer
+from .scene import Scene
+from .sensor import EventSensor, SensorParams
+
+__all__ = ["EVENT_DTYPE", "StepConfig", "EventSimulator", "Trajectory"]
+
+EVENT_DTYPE = np.dtype([("timestamp", "<i8"), ("x", "<i2"), ("y", "<i2"), ("polarity", "i1")], align=True)
+Trajectory = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+_SUB = 32
+
+
+@dataclass(frozen=True)
+class StepConfig:
+    """Adaptive step control."""
+
+    max_flow_px: float = 2.0  # image motion per global render step (<= smallest feature + 1 px)
+    max_dlog_fraction: float = 0.5  # per-pixel log change per sample, as a fraction of C
+    max_step_s: float = 0.005
+    min_step_s: float = 10e-6
+    noise_rate_update_s: float = 0.01
+    threads: int = 1  # numba threads for the full-frame kernels (serial is faster on a loaded machine)
+
+
+def empty_events(n: int = 0) -> NDArray:
+    return np.zeros(n, dtype=EVENT_DTYPE)
+
+
+class EventSimulator:
+    """Stateful simulator from t = 0; ``advance`` moves simulated time forward."""
+
+    def __init__(self, scene: Scene, camera, trajectory: Trajectory, seed: int = 0,
+                 params: SensorParams | None = None, steps: StepConfig | None = None,
+                 camera_epoch_us: int | None = None) -> None:
+        self.scene = scene
+        self.camera = camera
+        self.trajectory = trajectory
+        self.params = params or SensorParams()
+        self.steps = steps or StepConfig()
+        self.rng = np.random.default_rng(seed)
+        self.renderer = Renderer(scene, camera, threads=self.steps.threads)
+        self.width, self.height = self.renderer.width, self.renderer.height
+        self.sensor = EventSensor(self.renderer.n_pixels, self.params, self.rng, threads=self.steps.threads)
+        # The camera clock has its own epoch (a DAVIS counts from its own start, dv maps it to µs).
+        self.camera_epoch_us = int(camera_epoch_us if camera_epoch_us is not None
+                                   else 1_500_000_000_000_000 + int(self.rng.integers(0, 10**14)))
+        self.t = 0.0
+        self.pose = self._poses(np.array([0.0]))[0]
+        self.L = self.renderer.render(self.pose)
+        self.sensor.reset(self.L)
+        self._dt = self.steps.max_step_s / 8
+        self._next_noise_update = self.steps.noise_rate_update_s
+        gx, gy = np.meshgrid(np.linspace(0, self.width - 1, 9), np.linspace(0, self.height - 1, 7))
+        self._flow_idx = (np.round(gy).astype(np.int64) * self.width + np.round(gx).astype(np.int64)).ravel()
+        self.step_times: list[float] = [0.0]
+        self.step_poses: list[NDArray[np.float64]] = [self.pose]
+        self.n_render_steps = 0
+        self.n_pixel_renders = 0
+
+    def _poses(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        P = np.asarray(self.trajectory(np.asarray(t, dtype=float)), dtype=float)
+        if P.shape != (len(t), 4, 4):
+            raise ValueError(f"trajectory(t) must return poses of shape ({len(t)}, 4, 4), got {P.shape}")
+        return P
+
+    def _choose_dt(self, t_end: float) -> float:
+        s = self.steps
+        remaining = t_end - self.t
+        dt = min(self._dt * 2.0, s.max_step_s, remaining)
+        if dt <= 0:
+            return 0.0
+        P = self.renderer.scene_points(self.pose, self._flow_idx)
+        uv0 = self.renderer.project_W(self.pose, P)
+        uv1 = self.renderer.project_W(self._poses(np.array([self.t + dt]))[0], P)
+        disp = float(np.max(np.hypot(*(uv1 - uv0).T)))
+        if disp > s.max_flow_px:
+            dt = max(dt * s.max_flow_px / disp, s.min_step_s)
+        return min(dt, remaining)
+
+    def advance(self, t_end: float) -> NDArray:
+        """Simulate up to ``t_end`` (s); events sorted by timestamp, camera clock."""
+        chunks = []
+        while self.t < t_end - 1e-12:
+            chunks.append(self._step(self._choose_dt(t_end)))
+        if not chunks:
+            return empty_events()
+        return np.concatenate(chunks) if len(chunks) > 1 else chunks[0]
+
+    def _step(self, dt: float) -> NDArray:
+        r, sens = self.renderer, self.sensor
+        t0 = self.t
+        fr = np.arange(1, _SUB + 1) / _SUB
+        poses = self._poses(t0 + dt * fr)
+        L1 = r.render(poses[-1])
+        self.n_render_steps += 1
+        self.n_pixel_renders += r.n_pixels
+        dL = np.abs(L1 - self.L)
+        max_dlog = self.steps.max_dlog_fraction * self.params.contrast_threshold
+        nsub = np.ceil(dL / max_dlog)
+        parts = []
+        refine = nsub >= 2
+        if refine.any():
+            levels = np.minimum(np.ceil(np.log2(np.maximum(nsub, 1.0))), np.log2(_SUB)).astype(np.int64)
+            rest = np.nonzero(~refine)[0]
+            parts.append(sens.step(rest, self.L[rest], L1[rest], t0, dt))
+            for lev in range(1, int(np.log2(_SUB)) + 1):
+                idx = np.nonzero(refine & (levels == lev))[0]
+                if idx.size == 0:
+                    continue
+                n = 2 ** lev
+                samples = np.empty((n + 1, idx.size))
+                samples[0] = self.L[idx]
+                samples[n] = L1[idx]
+                r.render_many(poses[np.arange(1, n) * (_SUB // n) - 1], idx, samples[1:n])
+                self.n_pixel_renders += idx.size * (n - 1)
+                parts.append(sens.step_sequence(idx, samples, t0, dt))
+        else:
+            parts.append(sens.step(r.all_idx, self.L, L1, t0, dt))
+        parts.append(sens.noise(t0, dt))
+        self.L = L1
+        self.t = t0 + dt
+        self.pose = poses[-1]
+        self._dt = dt
+        self.step_times.append(self.t)
+        self.step_poses.append(self.pose)
+        if self.t >= self._next_noise_update:
+            sens.update_noise_rates(self.L)
+            self._next_noise_update = self.t + self.steps.noise_rate_update_s
+        t = np.concatenate([p[0] for p in parts])
+        if t.size == 0:
+            return empty_events()
+        i = np.concatenate([p[1] for p in parts])
+        pol = np.concatenate([p[2] for p in parts])
+        order = np.argsort(t, kind="stable")
+        ev = np.empty(t.size, dtype=EVENT_DTYPE)
+        ev["timestamp"] = self.camera_epoch_us + np.rint(t[order] * 1e6).astype(np.int64)
+        ii = i[order]
+        ev["x"] = ii % self.width
+        ev["y"] = ii // self.width
+        ev["polarity"] = pol[order]
+        return ev
