@@ -1,0 +1,1 @@
+"""Perception: pure computation on events, frames and poses (numpy/scipy/numba; no I/O, no drivers)."""

@@ -1,0 +1,139 @@
+"""A hole's rim as a circle in 3D, fitted to the rays of its events (goes beyond the paper).
+
+The DLT point of eq. 13 is the point closest (algebraically) to all rays of a cluster.  The rays of a
+hole pass through its *rim*, not its centre, so that point is pulled towards the cameras and sideways
+whenever the views are not symmetric about the hole.  Instead we model the rim: centre ``c``, unit
+normal ``n`` (the plate's, held fixed), radius ``r``.  Each ray ``(C_k, d_k)`` meets the rim's plane at
+``q_k = C_k + s_k d_k``, ``s_k = (c − C_k)·n / (d_k·n)``; its residual is ``|q_k − c| − r``.
+The depth of ``c`` along ``n`` is observed through parallax: at the wrong depth the intersections of
+different views do not fall on one circle.
+
+Solved by Gauss–Newton with Huber weights (IRLS), analytic Jacobian, a small Levenberg damping; the
+formal covariance is ``σ̂² (JᵀWJ)⁻¹``.  Shape statistics (angular coverage, balance, relative residual)
+tell a hole from a piece of straight edge or a corner.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["RimFit", "fit_rim_circle", "plane_basis"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RimFit:
+    """Result of :func:`fit_rim_circle` (metres, B frame)."""
+
+    centre: Array
+    radius: float
+    normal: Array
+    cov: Array  # 4×4 covariance of (cx, cy, cz, r)
+    rms: float  # robust residual scale (m)
+    n_rays: int
+    n_inliers: int
+    sectors: int  # occupied angular sectors of the inliers (of 12)
+    balance: float  # length of the mean unit vector from centre to inlier intersections (0: balanced)
+    converged: bool
+
+    @property
+    def centre_std(self) -> Array:
+        return np.sqrt(np.clip(np.diag(self.cov)[:3], 0.0, None))
+
+    @property
+    def radius_std(self) -> float:
+        return float(np.sqrt(max(self.cov[3, 3], 0.0)))
+
+
+def plane_basis(n: ArrayLike) -> tuple[Array, Array]:
+    """Two unit vectors spanning the plane normal to ``n``."""
+    nn = np.asarray(n, dtype=float)
+    a = np.array([1.0, 0.0, 0.0]) if abs(nn[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(nn, a)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(nn, e1)
+
+
+def _intersections(C: Array, d: Array, c: Array, n: Array) -> tuple[Array, Array]:
+    dn = d @ n
+    s = ((c - C) @ n) / dn
+    return C + s[:, None] * d - c, dn
+
+
+def fit_rim_circle(centres: ArrayLike, directions: ArrayLike, centre0: ArrayLike, normal: ArrayLike,
+                   scale: float, radius0: float | None = None, iterations: int = 30,
+                   n_sectors: int = 12) -> RimFit:
+    """Fit a circle (centre, radius) with fixed normal to rays ``(C_k, d_k)`` (module docstring).
+
+    ``scale`` (m) is the expected residual of a good ray (about a pixel's footprint); it sets the Huber
+    threshold (1.5 × scale) and the inlier gate (3 × scale).
+    """
+    C = np.atleast_2d(np.asarray(centres, dtype=float))
+    d = np.atleast_2d(np.asarray(directions, dtype=float))
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    if C.shape != d.shape or C.shape[0] < 5:
+        raise ValueError(f"rim fit: at least 5 rays (N, 3) needed, got {C.shape} and {d.shape}")
+    if not scale > 0:
+        raise ValueError(f"rim fit: scale must be > 0 m, got {scale}")
+    keep = np.abs(d @ n) > 0.2  # grazing rays carry no usable intersection
+    C, d = C[keep], d[keep]
+    if C.shape[0] < 5:
+        raise ValueError("rim fit: fewer than 5 rays meet the rim's plane at a usable angle")
+    c = np.asarray(centre0, dtype=float).copy()
+    p, dn = _intersections(C, d, c, n)
+    rho = np.linalg.norm(p, axis=1)
+    r = float(np.median(rho)) if radius0 is None else float(radius0)
+    k = 1.5 * scale
+    lam = 1e-6
+    converged = False
+    for _ in range(iterations):
+        p, dn = _intersections(C, d, c, n)
+        rho = np.maximum(np.linalg.norm(p, axis=1), 1e-12)
+        res = rho - r
+        ph = p / rho[:, None]
+        Jc = -ph + ((ph * d).sum(axis=1) / dn)[:, None] * n[None, :]
+        J = np.concatenate([Jc, -np.ones((C.shape[0], 1))], axis=1)
+        a = np.abs(res)
+        w = np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
+        H = J.T @ (w[:, None] * J)
+        g = J.T @ (w * res)
+        H_d = H + lam * np.trace(H) / 4 * np.eye(4)
+        try:
+            step = -np.linalg.solve(H_d, g)
+        except np.linalg.LinAlgError:
+            break
+        c = c + step[:3]
+        r = r + float(step[3])
+        if np.linalg.norm(step) < 1e-7:
+            converged = True
+            break
+    p, dn = _intersections(C, d, c, n)
+    rho = np.maximum(np.linalg.norm(p, axis=1), 1e-12)
+    res = rho - r
+    a = np.abs(res)
+    w = np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
+    ph = p / rho[:, None]
+    Jc = -ph + ((ph * d).sum(axis=1) / dn)[:, None] * n[None, :]
+    J = np.concatenate([Jc, -np.ones((C.shape[0], 1))], axis=1)
+    H = J.T @ (w[:, None] * J)
+    sig2 = float((w * res * res).sum() / max(w.sum() - 4.0, 1.0))
+    try:
+        cov = sig2 * np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        cov = np.full((4, 4), np.inf)
+    inl = a < 3.0 * scale
+    e1, e2 = plane_basis(n)
+    ang = np.arctan2(p[inl] @ e2, p[inl] @ e1)
+    hist = np.bincount(((ang + np.pi) / (2 * np.pi) * n_sectors).astype(int) % n_sectors, minlength=n_sectors)
+    min_count = max(2, int(0.02 * inl.sum()))
+    sectors = int((hist >= min_count).sum())
+    balance = float(np.linalg.norm(ph[inl].mean(axis=0))) if inl.any() else 1.0
+    mad = float(np.median(np.abs(res - np.median(res)))) * 1.4826
+    return RimFit(centre=c, radius=abs(r), normal=n, cov=cov, rms=mad, n_rays=int(C.shape[0]),
+                  n_inliers=int(inl.sum()), sectors=sectors, balance=balance, converged=converged)
