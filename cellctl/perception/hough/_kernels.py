@@ -1,0 +1,508 @@
+"""Numba kernels of the event-based Bayesian circle Hough tracker (paper sec. 5, eqs. 14-19).
+
+Everything here works on plain arrays so that it can be JIT-compiled (``cache=True``: the compile cost
+is paid once per machine).  The formulation is documented in :mod:`cellctl.perception.hough.tracker`
+and ``docs/hough.md``; the numbers in comments refer to the paper's equations.
+
+State layout (one float vector ``st`` and one int vector ``si`` per tracker):
+
+* ``A``: the accumulator H̄(a, b, r) of eq. 16 as an array ``[k, j, i]`` (radius, row b, column a),
+  stored *unnormalised*; its sum is kept in ``st[TOTAL]`` so that the normalisation ΣH̄ = 1 after
+  every event costs nothing (the next vote is scaled by the total instead).
+* cell centres: ``a_i = st[A0] + i·bin``, ``b_j = st[B0] + j·bin``, ``r_k = st[R0] + k·rbin`` (px).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# --- float state -----------------------------------------------------------------------------------
+(A0, B0, R0, TOTAL, PRIOR, S2, TRACK_A, TRACK_B, TRACK_R, CONF, UDOT, VDOT, RDOT, PEAK_REL,
+ CUM_U, CUM_V, CUM_R, LOG_G) = range(18)
+N_FLOAT_STATE = 18
+# --- int state -------------------------------------------------------------------------------------
+T_H, LOST, N_VOTED, N_GATED, N_HOT, N_PERIODS, BUF_POS = range(7)
+N_INT_STATE = 7
+# --- configuration vector --------------------------------------------------------------------------
+(C_BIN, C_RBIN, C_H, C_W, C_TAU_US, C_HOT, C_PERIOD_US, C_Q_POS, C_Q_REL, C_Q_R, C_SEL_PX,
+ C_SEL_LOST_PX, C_CONF_LOST, C_CONF_FOUND, C_IDEAL, C_FX, C_FY, C_CX, C_CY, C_WARP, C_LATENCY_US,
+ C_R_MIN, C_RECENTRE) = range(23)
+N_CONFIG = 23
+# --- motion vector: camera twist in C [vx, vy, vz, wx, wy, wz] and depth Z ---------------------------
+M_Z = 6
+N_MOTION = 7
+
+
+@njit(cache=True)
+def image_velocity(motion, fx, fy, cx, cy, u, v):
+    """(u̇, v̇) of a point at pixel (u, v) and depth Z for camera twist [v, ω] in C.
+
+    Eq. 14 of the paper written for fx ≠ fy (x = (u − cx)/fx, y = (v − cy)/fy):
+    ẋ = −vx/Z + x·vz/Z + x·y·ωx − (1 + x²)·ωy + y·ωz,  ẏ = −vy/Z + y·vz/Z + (1 + y²)·ωx − x·y·ωy − x·ωz,
+    u̇ = fx·ẋ, v̇ = fy·ẏ.  With vz = ω = 0 it is eq. 15: u̇ = −F·vx/Z, v̇ = −F·vy/Z.
+    """
+    vx, vy, vz, wx, wy, wz, z = motion[0], motion[1], motion[2], motion[3], motion[4], motion[5], motion[6]
+    x = (u - cx) / fx
+    y = (v - cy) / fy
+    xd = -vx / z + x * vz / z + x * y * wx - (1.0 + x * x) * wy + y * wz
+    yd = -vy / z + y * vz / z + (1.0 + y * y) * wx - x * y * wy - x * wz
+    return fx * xd, fy * yd
+
+
+@njit(cache=True)
+def vote_event(A, a0, b0, r0, bin_, rbin, h, u, v, amount):
+    """Add ``amount`` × the cone of eq. 16 for an event at (u, v); return the vote's mass in the window.
+
+    The vote of one event at radius slice r_k is V(a, b, r_k) = c_k · K(d̃ / h) with the algebraic
+    distance d̃ = (ρ² − r_k²) / (2 r_k), ρ² = (a − u)² + (b − v)² (equal to the geometric distance
+    ρ − r_k to first order, and free of a square root per cell), K(s) = max(0, 1 − s²) (Epanechnikov),
+    and c_k = 3·bin² / (8π·h·r_k), so that a ring wholly inside the window has mass ≈ 1.  Only the
+    cells of the band |d̃| < h are visited, row by row.
+    """
+    nr, nb, na = A.shape
+    mass = 0.0
+    ib = 1.0 / bin_
+    cnorm = bin_ * bin_ * 3.0 / (8.0 * math.pi * h)
+    rtop = r0 + (nr - 1) * rbin
+    if rtop <= 0.0:
+        return 0.0
+    reach = math.sqrt(rtop * rtop + 2.0 * rtop * h)
+    jlo = int(math.ceil((v - reach - b0) * ib))
+    jhi = int(math.floor((v + reach - b0) * ib))
+    if jlo < 0:
+        jlo = 0
+    if jhi > nb - 1:
+        jhi = nb - 1
+    ua = (u - a0) * ib  # event column in cell units
+    amax = na - 1.0
+    for k in range(nr):
+        r = r0 + k * rbin
+        if r <= 0.0:
+            continue
+        r2 = r * r
+        c = cnorm / r
+        s_inv = 1.0 / (2.0 * r * h)
+        out2 = r2 + 2.0 * r * h
+        in2 = r2 - 2.0 * r * h
+        for j in range(jlo, jhi + 1):
+            dy = b0 + j * bin_ - v
+            dy2 = dy * dy
+            xo2 = out2 - dy2
+            if xo2 <= 0.0:
+                continue
+            xo = math.sqrt(xo2) * ib
+            xi2 = in2 - dy2
+            if xi2 > 0.0:
+                xi = math.sqrt(xi2) * ib
+                nseg = 2
+            else:
+                xi = 0.0
+                nseg = 1
+            for sg in range(nseg):
+                if nseg == 1:
+                    lo = ua - xo
+                    hi = ua + xo
+                elif sg == 0:
+                    lo = ua - xo
+                    hi = ua - xi
+                else:
+                    lo = ua + xi
+                    hi = ua + xo
+                if hi < 0.0 or lo > amax:
+                    continue
+                ilo = int(math.ceil(lo)) if lo > 0.0 else 0
+                ihi = int(hi) if hi < amax else na - 1
+                for i in range(ilo, ihi + 1):
+                    dx = a0 + i * bin_ - u
+                    q = (dx * dx + dy2 - r2) * s_inv
+                    wgt = 1.0 - q * q
+                    if wgt > 0.0:
+                        val = c * wgt
+                        A[k, j, i] += amount * val
+                        mass += val
+    return mass
+
+
+@njit(cache=True)
+def _blur_axis(A, tmp, axis, w):
+    """One pass of the 3-tap kernel [w, 1 − 2w, w] along ``axis`` (variance 2w bins², w ≤ 0.25)."""
+    nr, nb, na = A.shape
+    c = 1.0 - 2.0 * w
+    for k in range(nr):
+        for j in range(nb):
+            for i in range(na):
+                if axis == 2:
+                    lo = A[k, j, i - 1] if i > 0 else A[k, j, i]
+                    hi = A[k, j, i + 1] if i < na - 1 else A[k, j, i]
+                elif axis == 1:
+                    lo = A[k, j - 1, i] if j > 0 else A[k, j, i]
+                    hi = A[k, j + 1, i] if j < nb - 1 else A[k, j, i]
+                else:
+                    lo = A[k - 1, j, i] if k > 0 else A[k, j, i]
+                    hi = A[k + 1, j, i] if k < nr - 1 else A[k, j, i]
+                tmp[k, j, i] = c * A[k, j, i] + w * (lo + hi)
+    A[:, :, :] = tmp
+
+
+@njit(cache=True)
+def gaussian_blur(A, tmp, var_a, var_b, var_r):
+    """Convolve with the Gaussian g of eq. 17 (diagonal Σ, in bins²) by repeated 3-tap passes.
+
+    Each pass adds variance 2w; a variance v is split into ⌈v / 0.5⌉ passes (the sum of the passes is a
+    binomial kernel, which converges to the Gaussian).  Edges replicate (mass is renormalised after).
+    """
+    for axis in range(3):
+        var = var_a if axis == 2 else (var_b if axis == 1 else var_r)
+        if var <= 1e-12:
+            continue
+        n = int(math.ceil(var / 0.5))
+        w = var / (2.0 * n)
+        for _ in range(n):
+            _blur_axis(A, tmp, axis, w)
+
+
+@njit(cache=True)
+def _roll(A, tmp, dk, dj, di, fill):
+    """Shift the window content by whole cells: new[k, j, i] = old[k + dk, j + dj, i + di] (or fill)."""
+    nr, nb, na = A.shape
+    for k in range(nr):
+        for j in range(nb):
+            for i in range(na):
+                kk = k + dk
+                jj = j + dj
+                ii = i + di
+                if 0 <= kk < nr and 0 <= jj < nb and 0 <= ii < na:
+                    tmp[k, j, i] = A[kk, jj, ii]
+                else:
+                    tmp[k, j, i] = fill
+    A[:, :, :] = tmp
+
+
+@njit(cache=True)
+def select_peak(A, a0, b0, bin_, track_a, track_b, sel_px):
+    """The peak nearest the prediction: argmax over (a, b) of max_r H̄ · exp(−|(a, b) − track|² / 2σ²).
+
+    Eq. 19 is a plain argmax; the proximity prior is what keeps a neighbouring hole from stealing the
+    track.  Returns (k, j, i).
+    """
+    nr, nb, na = A.shape
+    best = -1.0
+    bk, bj, bi = 0, 0, 0
+    inv = 1.0 / (2.0 * sel_px * sel_px)
+    for j in range(nb):
+        db = b0 + j * bin_ - track_b
+        for i in range(na):
+            da = a0 + i * bin_ - track_a
+            g = math.exp(-(da * da + db * db) * inv)
+            m = -1.0
+            mk = 0
+            for k in range(nr):
+                if A[k, j, i] > m:
+                    m = A[k, j, i]
+                    mk = k
+            s = m * g
+            if s > best:
+                best = s
+                bk, bj, bi = mk, j, i
+    return bk, bj, bi
+
+
+@njit(cache=True)
+def _refresh_velocity(st, cfg, motion, nb, na):
+    """Image velocity (eq. 14) at the window centre, and ṙ = r·vz / Z, for the period that starts now."""
+    bin_ = cfg[C_BIN]
+    uc = st[A0] + 0.5 * (na - 1) * bin_
+    vc = st[B0] + 0.5 * (nb - 1) * bin_
+    ud, vd = image_velocity(motion, cfg[C_FX], cfg[C_FY], cfg[C_CX], cfg[C_CY], uc, vc)
+    st[UDOT] = ud
+    st[VDOT] = vd
+    st[RDOT] = st[TRACK_R] * motion[2] / motion[M_Z]
+
+
+@njit(cache=True)
+def predict(A, tmp, st, si, cfg, motion):
+    """One prediction step (eqs. 17-18) over one period Δt, then the tracking bookkeeping.
+
+    1. Shift by Δt·(u̇, v̇, ṙ): the window origin moves (exact, no resampling).
+    2. Blur with g: Σ = diag(q_pos·Δt + (q_rel·|u̇|·Δt)², same for v, q_r·Δt + (q_rel·|ṙ|·Δt)²).
+    3. Normalise (ΣH̄ = 1), select the peak nearest the predicted track, update confidence and the
+       lost flag (hysteresis), move the track to the peak when found, and re-centre the window on the
+       track by whole cells (new cells get the uniform level).
+    """
+    nr, nb, na = A.shape
+    bin_ = cfg[C_BIN]
+    rbin = cfg[C_RBIN]
+    dt = cfg[C_PERIOD_US] * 1e-6
+    du = st[UDOT] * dt
+    dv = st[VDOT] * dt
+    dr = st[RDOT] * dt
+    st[A0] += du
+    st[B0] += dv
+    st[R0] += dr
+    st[TRACK_A] += du
+    st[TRACK_B] += dv
+    st[TRACK_R] += dr
+    st[CUM_U] += du
+    st[CUM_V] += dv
+    st[CUM_R] += dr
+    qrel = cfg[C_Q_REL]
+    var_a = (cfg[C_Q_POS] * dt + (qrel * du) ** 2) / (bin_ * bin_)
+    var_b = (cfg[C_Q_POS] * dt + (qrel * dv) ** 2) / (bin_ * bin_)
+    var_r = (cfg[C_Q_R] * dt + (qrel * dr) ** 2) / (rbin * rbin)
+    gaussian_blur(A, tmp, var_a, var_b, var_r)
+    total = A.sum()
+    ncell = nr * nb * na
+    if total <= 0.0 or not np.isfinite(total):
+        A[:, :, :] = 1.0 / ncell
+        st[PRIOR] = 1.0
+        st[S2] = 0.0
+        total = 1.0
+    else:
+        A /= total
+    st[TOTAL] = 1.0
+    # inference bookkeeping (eq. 19 + proximity prior)
+    sel = cfg[C_SEL_LOST_PX] if si[LOST] == 1 else cfg[C_SEL_PX]
+    k, j, i = select_peak(A, st[A0], st[B0], bin_, st[TRACK_A], st[TRACK_B], sel)
+    rel = A[k, j, i] * ncell
+    st[PEAK_REL] = rel
+    conf = (rel - 1.0) / (cfg[C_IDEAL] - 1.0)
+    conf = min(max(conf, 0.0), 1.0)
+    st[CONF] = conf
+    if si[LOST] == 1 and conf >= cfg[C_CONF_FOUND]:
+        si[LOST] = 0
+    elif si[LOST] == 0 and conf < cfg[C_CONF_LOST]:
+        si[LOST] = 1
+    if si[LOST] == 0:
+        st[TRACK_A] = st[A0] + i * bin_
+        st[TRACK_B] = st[B0] + j * bin_
+        st[TRACK_R] = st[R0] + k * rbin
+    # re-centre the window on the track (whole cells)
+    ci = (na - 1) // 2
+    cj = (nb - 1) // 2
+    ck_ = (nr - 1) // 2
+    di = int(round((st[TRACK_A] - st[A0]) / bin_)) - ci
+    dj = int(round((st[TRACK_B] - st[B0]) / bin_)) - cj
+    dk = int(round((st[TRACK_R] - st[R0]) / rbin)) - ck_
+    if st[R0] + dk * rbin < cfg[C_R_MIN]:
+        dk = int(math.ceil((cfg[C_R_MIN] - st[R0]) / rbin))
+    lim = int(cfg[C_RECENTRE])
+    if abs(di) < lim:
+        di = 0
+    if abs(dj) < lim:
+        dj = 0
+    if abs(dk) < lim:
+        dk = 0
+    if di != 0 or dj != 0 or dk != 0:
+        fill = 1.0 / ncell
+        _roll(A, tmp, dk, dj, di, fill)
+        st[A0] += di * bin_
+        st[B0] += dj * bin_
+        st[R0] += dk * rbin
+        total = A.sum()
+        added = total - 1.0
+        if added > 0.0:
+            st[PRIOR] = (st[PRIOR] + added) / total
+            st[S2] = st[S2] / (total * total)
+        A /= total
+    si[T_H] += int(cfg[C_PERIOD_US])
+    si[N_PERIODS] += 1
+    _refresh_velocity(st, cfg, motion, nb, na)
+
+
+@njit(cache=True)
+def run_events(A, tmp, st, si, cfg, motion, xs, ys, ts, pix_last, pix_count, buf):
+    """Measurement updates for a batch of events, in timestamp order, with the prediction steps that
+    fall between them (at t_H + Δt, t_H + 2Δt, ...).
+
+    Per event e (undistorted pixel (x, y), time t):
+      * warp to the accumulator time t_H with the period's image velocity: u = x − u̇·(t − τ − t_H),
+        v = y − v̇·(t − τ − t_H), radius slices offset by ṙ·(t − τ − t_H) (τ: configured event latency);
+      * gate: skip events whose cone cannot reach the window (no vote, no state change);
+      * pixel weight ω_e = 1 / c_p with c_p ← c_p·exp(−(t − t_p)/τ_p) + 1 (a pixel firing over and over
+        counts about once per τ_p); ω_e = 0 when c_p exceeds the hot-pixel count;
+      * H̄ ← (H̄ + w·ω_e·V_e) / (1 + w·ω_e·m_e), m_e = ΣV_e (normalised after every event, sec. 5).
+    Every event that voted is also kept in the ring buffer ``buf`` (rows: u − Σshift, v − Σshift,
+    radius offset, log weight) for the sub-pixel refinement of :func:`refine_circle`.
+    The order of events inside a batch is the order given; a batch gives the same result as calling
+    this once per event (the test pins it).
+    """
+    nr, nb, na = A.shape
+    bin_ = cfg[C_BIN]
+    rbin = cfg[C_RBIN]
+    h = cfg[C_H]
+    w = cfg[C_W]
+    tau = cfg[C_TAU_US]
+    hot = cfg[C_HOT]
+    period = int(cfg[C_PERIOD_US])
+    warp = cfg[C_WARP]
+    lat = cfg[C_LATENCY_US]
+    gw, gh = pix_last.shape[1], pix_last.shape[0]
+    awidth = (na - 1) * bin_
+    bheight = (nb - 1) * bin_
+    total = st[TOTAL]
+    nbuf = buf.shape[1]
+    for e in range(xs.shape[0]):
+        t = ts[e]
+        while t >= si[T_H] + period:
+            if total != 1.0:
+                A /= total
+                st[TOTAL] = 1.0
+            predict(A, tmp, st, si, cfg, motion)
+            total = 1.0
+        dt = (t - lat - si[T_H]) * 1e-6 * warp
+        u = xs[e] - st[UDOT] * dt
+        v = ys[e] - st[VDOT] * dt
+        r0 = st[R0] + st[RDOT] * dt
+        rmax = r0 + (nr - 1) * rbin + h
+        rmin = r0 - h
+        # gate: does any ring reach the window rectangle?
+        a0 = st[A0]
+        b0 = st[B0]
+        ex = 0.0
+        if u < a0:
+            ex = a0 - u
+        elif u > a0 + awidth:
+            ex = u - a0 - awidth
+        ey = 0.0
+        if v < b0:
+            ey = b0 - v
+        elif v > b0 + bheight:
+            ey = v - b0 - bheight
+        fx_ = max(abs(u - a0), abs(u - a0 - awidth))
+        fy_ = max(abs(v - b0), abs(v - b0 - bheight))
+        if ex * ex + ey * ey > rmax * rmax or fx_ * fx_ + fy_ * fy_ < rmin * rmin:
+            si[N_GATED] += 1
+            continue
+        omega = 1.0
+        if tau > 0.0:
+            px = int(math.floor(xs[e] + 0.5))
+            py = int(math.floor(ys[e] + 0.5))
+            if 0 <= px < gw and 0 <= py < gh:
+                c = pix_count[py, px] * math.exp(-(t - pix_last[py, px]) / tau) + 1.0
+                pix_count[py, px] = c
+                pix_last[py, px] = t
+                if c > hot:
+                    si[N_HOT] += 1
+                    continue
+                omega = 1.0 / c
+        amount = w * omega * total
+        m = vote_event(A, a0, b0, r0, bin_, rbin, h, u, v, amount)
+        if m > 0.0:
+            new_total = total + amount * m
+            f = total / new_total
+            st[PRIOR] *= f
+            st[S2] = st[S2] * f * f + (amount * m / new_total) ** 2
+            total = new_total
+            si[N_VOTED] += 1
+            if nbuf > 0:
+                pos = si[BUF_POS] % nbuf
+                buf[0, pos] = u - st[CUM_U]
+                buf[1, pos] = v - st[CUM_V]
+                buf[2, pos] = st[RDOT] * dt + st[CUM_R]
+                buf[3, pos] = math.log(w * omega) + st[LOG_G]
+                si[BUF_POS] += 1
+            st[LOG_G] += math.log1p(w * omega * m)
+            if total > 1e200:
+                A /= total
+                total = 1.0
+    A /= total
+    st[TOTAL] = 1.0
+
+
+@njit(cache=True)
+def advance(A, tmp, st, si, cfg, motion, t):
+    """Run the prediction steps due up to time t (no events)."""
+    period = int(cfg[C_PERIOD_US])
+    while t >= si[T_H] + period:
+        predict(A, tmp, st, si, cfg, motion)
+
+
+@njit(cache=True)
+def refresh_velocity(st, cfg, motion, nb, na):
+    _refresh_velocity(st, cfg, motion, nb, na)
+
+
+@njit(cache=True)
+def refine_circle(buf, n_valid, st, a, b, r, h, iters, out):
+    """Sub-pixel refinement: maximise the same score as the accumulator, F(a, b, r) = Σ_e ω̃_e·K(ρ_e/h)
+    with ρ_e = |p_e − (a, b)| − (r + δr_e), over the buffered events (p_e carried to t_H, ω̃_e their
+    current vote weights), by Gauss-Newton / IRLS from the Hough peak.  For the Epanechnikov K this is
+    least squares over the inliers |ρ_e| < h.
+
+    out ← [a, b, r, C (9, row-major sandwich covariance), Σω̃ of inliers, n inliers, ok].
+    """
+    cu = st[CUM_U]
+    cv = st[CUM_V]
+    cr = st[CUM_R]
+    g_now = st[LOG_G]
+    ok = 0.0
+    n_in = 0
+    sw = 0.0
+    JtWJ = np.zeros((3, 3))
+    JtW2J = np.zeros((3, 3))
+    for it in range(iters + 1):
+        JtWJ[:, :] = 0.0
+        JtW2J[:, :] = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        n_in = 0
+        sw = 0.0
+        for e in range(n_valid):
+            lw = buf[3, e] - g_now
+            if lw < -14.0:
+                continue
+            wt = math.exp(lw)
+            px = buf[0, e] + cu
+            py = buf[1, e] + cv
+            rr = r + buf[2, e] - cr
+            dx = px - a
+            dy = py - b
+            dist = math.sqrt(dx * dx + dy * dy)
+            if dist < 1e-9:
+                continue
+            res = dist - rr
+            if abs(res) >= h:
+                continue
+            j0 = -dx / dist
+            j1 = -dy / dist
+            j2 = -1.0
+            jj = (j0, j1, j2)
+            for p in range(3):
+                for q in range(3):
+                    JtWJ[p, q] += wt * jj[p] * jj[q]
+                    JtW2J[p, q] += wt * wt * res * res * jj[p] * jj[q]
+            g0 += wt * j0 * res
+            g1 += wt * j1 * res
+            g2 += wt * j2 * res
+            n_in += 1
+            sw += wt
+        if n_in < 8:
+            ok = 0.0
+            break
+        det = np.linalg.det(JtWJ)
+        if not (abs(det) > 1e-12 * sw * sw * sw):
+            ok = 0.0
+            break
+        if it == iters:
+            ok = 1.0
+            break
+        step = np.linalg.solve(JtWJ, np.array([g0, g1, g2]))
+        a -= step[0]
+        b -= step[1]
+        r -= step[2]
+    out[0] = a
+    out[1] = b
+    out[2] = r
+    if ok > 0.0:
+        inv = np.linalg.inv(JtWJ)
+        cov = inv @ JtW2J @ inv
+        for p in range(3):
+            for q in range(3):
+                out[3 + 3 * p + q] = cov[p, q]
+    out[12] = sw
+    out[13] = n_in
+    out[14] = ok
