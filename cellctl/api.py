@@ -1,0 +1,376 @@
+"""The operator socket: JSON-RPC 2.0, one JSON object per line, over a Unix stream socket.
+
+Methods: ``status``, ``start`` (``job``: a path or an inline job), ``pause``, ``resume``, ``stop``,
+``abort``, ``reset``, ``home``, ``watch`` (then notifications ``{"method": "notify", "params": {...}}``),
+``jobs``, ``job`` (``id``).  Errors: the JSON-RPC codes -32700 parse error, -32600 invalid request,
+-32601 method not found, -32602 invalid params (``data.field`` and ``data.why``), -32603 internal; and
+the application codes below.  A line longer than ``max_message_bytes`` is refused and the connection
+closed.  The socket file gets ``socket_mode`` and ``socket_group``; every command is logged (and
+journalled) with the peer's uid/gid/pid from ``SO_PEERCRED``; an optional allow-list of uids/gids
+refuses other peers.  There is no network listener.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import grp
+import json
+import os
+import socket
+import stat
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Awaitable, Callable
+
+from cellctl.config.process import ApiConfig
+from cellctl.fsm.controller import CellController, InvalidParams, Refused
+from cellctl.journal import Journal
+from cellctl.logging import get_logger
+
+__all__ = ["OperatorApi", "ApiStartError", "PARSE_ERROR", "INVALID_REQUEST", "METHOD_NOT_FOUND", "INVALID_PARAMS",
+           "INTERNAL_ERROR", "REFUSED", "PERMISSION_DENIED", "NOT_FOUND", "METHODS", "encode"]
+
+PARSE_ERROR, INVALID_REQUEST, METHOD_NOT_FOUND, INVALID_PARAMS, INTERNAL_ERROR = -32700, -32600, -32601, -32602, -32603
+REFUSED = -32000  # the command is not allowed in the current state (data: state, allowed, reason)
+PERMISSION_DENIED = -32001  # the peer is not on the allow-list
+NOT_FOUND = -32002  # e.g. no job with that id
+
+COMMANDS = ("start", "pause", "resume", "stop", "abort", "reset", "home")
+#: method → {param: (accepted types, required)}
+METHODS: dict[str, dict[str, tuple[tuple[type, ...], bool]]] = {
+    "status": {},
+    "start": {"job": ((str, dict), True), "source": ((str,), False)},
+    "pause": {}, "resume": {}, "stop": {}, "reset": {}, "home": {},
+    "abort": {"reason": ((str,), False)},
+    "watch": {"max_queue": ((int,), False)},
+    "jobs": {"limit": ((int,), False)},
+    "job": {"id": ((int,), True)},
+}
+
+
+class ApiStartError(Exception):
+    """The operator socket cannot be set up (path in use, unknown group …)."""
+
+
+class RpcError(Exception):
+    def __init__(self, code: int, message: str, data: dict[str, Any] | None = None):
+        self.code, self.message, self.data = code, message, data
+        super().__init__(message)
+
+
+@dataclass(frozen=True)
+class Peer:
+    pid: int
+    uid: int
+    gid: int
+
+    def as_tuple(self) -> tuple[int, int, int]:
+        return (self.uid, self.gid, self.pid)
+
+
+def _default(value: Any) -> Any:
+    tolist = getattr(value, "tolist", None)
+    if tolist is not None:
+        return tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def encode(message: dict[str, Any]) -> bytes:
+    return (json.dumps(message, default=_default, separators=(",", ":")) + "\n").encode()
+
+
+def _error(id_: Any, code: int, message: str, data: dict[str, Any] | None = None) -> dict[str, Any]:
+    err: dict[str, Any] = {"code": code, "message": message}
+    if data is not None:
+        err["data"] = data
+    return {"jsonrpc": "2.0", "id": id_, "error": err}
+
+
+class OperatorApi:
+    """Serves :class:`cellctl.fsm.controller.CellController` on a Unix socket."""
+
+    def __init__(self, controller: CellController, journal: Journal, cfg: ApiConfig,
+                 extra_status: Callable[[], dict[str, Any]] | None = None):
+        self.controller = controller
+        self.journal = journal
+        self.cfg = cfg
+        self.path = Path(cfg.socket_path)
+        self.extra_status = extra_status
+        self.log = get_logger("cellctl.api")
+        self._server: asyncio.base_events.Server | None = None
+        self._connections: set[asyncio.Task[Any]] = set()
+        self.counters = {"connections": 0, "requests": 0, "errors": 0, "refused_peers": 0, "oversize": 0}
+
+    # -- life cycle ------------------------------------------------------------------------------------
+    async def start(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.path.exists() or self.path.is_symlink():
+            if not stat.S_ISSOCK(self.path.lstat().st_mode):
+                raise ApiStartError(f"api.socket_path {self.path} exists and is not a socket; refusing to replace it")
+            if _is_listening(self.path):
+                raise ApiStartError(f"api.socket_path {self.path}: another process is listening there "
+                                    f"(is a cellctl daemon already running?)")
+            self.path.unlink()  # stale socket of a dead daemon
+        gid = None
+        if self.cfg.socket_group is not None:
+            try:
+                gid = grp.getgrnam(self.cfg.socket_group).gr_gid
+            except KeyError:
+                raise ApiStartError(f"api.socket_group {self.cfg.socket_group!r}: no such group") from None
+        old = os.umask(0o177)  # the socket appears with no access for others before chmod
+        try:
+            self._server = await asyncio.start_unix_server(self._serve, path=str(self.path),
+                                                           limit=self.cfg.max_message_bytes + 1)
+        finally:
+            os.umask(old)
+        os.chmod(self.path, self.cfg.socket_mode)
+        if gid is not None:
+            try:
+                os.chown(self.path, -1, gid)
+            except PermissionError as exc:
+                raise ApiStartError(f"api.socket_group {self.cfg.socket_group!r}: cannot give the socket to it "
+                                    f"({exc.strerror}); the daemon's user must be a member") from None
+        self.log.info("operator socket listening", path=str(self.path), mode=oct(self.cfg.socket_mode),
+                      group=self.cfg.socket_group)
+
+    async def close(self) -> None:
+        if self._server is not None:
+            self._server.close()
+        for task in list(self._connections):
+            task.cancel()
+        if self._connections:
+            await asyncio.wait(list(self._connections), timeout=2.0)
+        if self._server is not None:
+            try:
+                await asyncio.wait_for(self._server.wait_closed(), 2.0)
+            except asyncio.TimeoutError:
+                pass
+        try:
+            self.path.unlink()
+        except FileNotFoundError:
+            pass
+
+    # -- one connection --------------------------------------------------------------------------------
+    async def _serve(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        task = asyncio.current_task()
+        assert task is not None
+        self._connections.add(task)
+        self.counters["connections"] += 1
+        peer = _peer_of(writer)
+        lock = asyncio.Lock()
+        watchers: list[asyncio.Task[Any]] = []
+
+        async def send(message: dict[str, Any]) -> None:
+            async with lock:
+                writer.write(encode(message))
+                await writer.drain()
+
+        try:
+            if not self._peer_allowed(peer):
+                self.counters["refused_peers"] += 1
+                self.log.warning("peer refused by the allow-list", uid=peer.uid, gid=peer.gid, pid=peer.pid)
+                await send(_error(None, PERMISSION_DENIED, f"uid {peer.uid} / gid {peer.gid} is not allowed "
+                                  f"on this socket (api.allowed_uids / api.allowed_gids)"))
+                return
+            while True:
+                try:
+                    line = await reader.readline()
+                except (ValueError, asyncio.LimitOverrunError):
+                    self.counters["oversize"] += 1
+                    self.log.warning("message too large; closing", limit=self.cfg.max_message_bytes, uid=peer.uid,
+                                     pid=peer.pid)
+                    await send(_error(None, INVALID_REQUEST, f"message larger than {self.cfg.max_message_bytes} "
+                                      f"bytes; the connection is closed",
+                                      {"limit_bytes": self.cfg.max_message_bytes}))
+                    return
+                if not line:
+                    return
+                if not line.endswith(b"\n"):
+                    self.log.warning("client closed mid-message (no newline)", bytes=len(line), uid=peer.uid,
+                                     pid=peer.pid)
+                    return
+                if not line.strip():
+                    continue
+                reply = await self._handle(line, peer, send, watchers)
+                if reply is not None:
+                    await send(reply)
+        except (ConnectionError, BrokenPipeError):
+            pass
+        except asyncio.CancelledError:
+            pass
+        finally:
+            for w in watchers:
+                w.cancel()
+            writer.close()
+            self._connections.discard(task)
+
+    def _peer_allowed(self, peer: Peer) -> bool:
+        uids, gids = self.cfg.allowed_uids, self.cfg.allowed_gids
+        if uids is None and gids is None:
+            return True
+        return (uids is not None and peer.uid in uids) or (gids is not None and peer.gid in gids)
+
+    async def _handle(self, line: bytes, peer: Peer, send: Callable[[dict[str, Any]], Awaitable[None]],
+                      watchers: list[asyncio.Task[Any]]) -> dict[str, Any] | None:
+        self.counters["requests"] += 1
+        try:
+            msg = json.loads(line)
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            self.counters["errors"] += 1
+            return _error(None, PARSE_ERROR, f"parse error: not JSON ({exc})")
+        if isinstance(msg, list):
+            self.counters["errors"] += 1
+            return _error(None, INVALID_REQUEST, "batch requests are not supported: send one JSON object per line")
+        if not isinstance(msg, dict):
+            self.counters["errors"] += 1
+            return _error(None, INVALID_REQUEST, f"a request must be a JSON object, not {type(msg).__name__}")
+        has_id = "id" in msg
+        id_ = msg.get("id")
+        if has_id and not (id_ is None or isinstance(id_, (str, int))) or isinstance(id_, bool):
+            self.counters["errors"] += 1
+            return _error(None, INVALID_REQUEST, "'id' must be a string, an integer or null")
+        if msg.get("jsonrpc") != "2.0":
+            self.counters["errors"] += 1
+            return _error(id_, INVALID_REQUEST, f"'jsonrpc' must be \"2.0\", found {msg.get('jsonrpc')!r}")
+        method = msg.get("method")
+        if not isinstance(method, str):
+            self.counters["errors"] += 1
+            return _error(id_, INVALID_REQUEST, "'method' must be a string")
+        extra = set(msg) - {"jsonrpc", "id", "method", "params"}
+        if extra:
+            self.counters["errors"] += 1
+            return _error(id_, INVALID_REQUEST, f"unknown member(s) of the request: {sorted(extra)}")
+        try:
+            params = self._check_params(method, msg.get("params"))
+            result = await self._dispatch(method, params, peer, send, watchers)
+        except RpcError as exc:
+            self.counters["errors"] += 1
+            self.log.info("request failed", method=method, code=exc.code, message=exc.message, uid=peer.uid,
+                          gid=peer.gid, pid=peer.pid)
+            return _error(id_, exc.code, exc.message, exc.data) if has_id else None
+        except Exception as exc:  # noqa: BLE001 — a bug answers -32603, it never kills the daemon
+            self.counters["errors"] += 1
+            self.log.exception("internal error", method=method)
+            return _error(id_, INTERNAL_ERROR, f"internal error: {type(exc).__name__}: {exc}") if has_id else None
+        return {"jsonrpc": "2.0", "id": id_, "result": result} if has_id else None
+
+    def _check_params(self, method: str, params: Any) -> dict[str, Any]:
+        if method not in METHODS:
+            raise RpcError(METHOD_NOT_FOUND, f"method not found: {method!r}", {"methods": sorted(METHODS)})
+        spec = METHODS[method]
+        if params is None:
+            params = {}
+        if isinstance(params, list):
+            if params:
+                raise RpcError(INVALID_PARAMS, "invalid params: pass parameters by name (an object)",
+                               {"field": "params", "why": "positional parameters are not supported"})
+            params = {}
+        if not isinstance(params, dict):
+            raise RpcError(INVALID_PARAMS, "invalid params: 'params' must be an object",
+                           {"field": "params", "why": f"found {type(params).__name__}"})
+        for name in params:
+            if name not in spec:
+                raise RpcError(INVALID_PARAMS, f"invalid params: {method} has no parameter {name!r}",
+                               {"field": name, "why": f"unknown parameter; {method} takes {sorted(spec) or 'none'}"})
+        for name, (types, required) in spec.items():
+            if name not in params:
+                if required:
+                    raise RpcError(INVALID_PARAMS, f"invalid params: {method} needs {name!r}",
+                                   {"field": name, "why": "missing"})
+                continue
+            value = params[name]
+            if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+                want = " or ".join({str: "a string", dict: "an object", int: "an integer"}[t] for t in types)
+                raise RpcError(INVALID_PARAMS, f"invalid params: {name!r} must be {want}",
+                               {"field": name, "why": f"found {type(value).__name__}"})
+        for name in ("limit", "max_queue"):
+            if name in params and not 1 <= params[name] <= 10000:
+                raise RpcError(INVALID_PARAMS, f"invalid params: {name!r} must be within 1..10000",
+                               {"field": name, "why": f"found {params[name]}"})
+        return params
+
+    async def _dispatch(self, method: str, params: dict[str, Any], peer: Peer,
+                        send: Callable[[dict[str, Any]], Awaitable[None]],
+                        watchers: list[asyncio.Task[Any]]) -> Any:
+        ctl = self.controller
+        if method == "status":
+            return self.status()
+        if method == "jobs":
+            return {"jobs": self.journal.jobs(limit=params.get("limit", 50))}
+        if method == "job":
+            rec = self.journal.job(params["id"])
+            if rec is None:
+                raise RpcError(NOT_FOUND, f"no job {params['id']} in the journal", {"field": "id"})
+            return rec
+        if method == "watch":
+            sub = ctl.bus.subscribe(params.get("max_queue"))
+            watchers.append(asyncio.get_running_loop().create_task(self._pump(sub, send)))
+            return {"subscribed": True, "status": self.status()}
+        assert method in COMMANDS
+        log = self.log.bind(method=method, uid=peer.uid, gid=peer.gid, pid=peer.pid)
+        try:
+            result = await ctl.command(method, params)
+        except Refused as exc:
+            log.info("command refused", state=exc.state, reason=exc.reason)
+            self.journal.record_command(method, _loggable(params), peer.as_tuple(), f"refused: {exc.reason}")
+            raise RpcError(REFUSED, str(exc), {"state": exc.state, "allowed": exc.allowed, "reason": exc.reason}) from None
+        except InvalidParams as exc:
+            log.info("command invalid", field=exc.field, why=str(exc))
+            self.journal.record_command(method, _loggable(params), peer.as_tuple(), f"invalid: {exc}")
+            raise RpcError(INVALID_PARAMS, f"invalid params: {exc}",
+                           {"field": exc.field, "why": str(exc), "issues": exc.issues}) from None
+        log.info("command", state=result.get("state"))
+        self.journal.record_command(method, _loggable(params), peer.as_tuple(), "ok")
+        return result
+
+    async def _pump(self, sub: Any, send: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
+        """One watcher's writer: its pace never reaches the daemon (the bus drops into its queue)."""
+        try:
+            while True:
+                note = await sub.get()
+                await send({"jsonrpc": "2.0", "method": "notify", "params": note.as_dict()})
+        except (ConnectionError, BrokenPipeError, asyncio.CancelledError):
+            pass
+        finally:
+            sub.close()
+
+    def status(self) -> dict[str, Any]:
+        out = self.controller.status()
+        out["api"] = {"socket": str(self.path), "watchers": self.controller.bus.subscribers, **self.counters}
+        if self.extra_status is not None:
+            out.update(self.extra_status())
+        return out
+
+
+def _loggable(params: dict[str, Any]) -> dict[str, Any]:
+    """Params for the journal; an inline job is recorded by name only (the job row holds the spec)."""
+    out = dict(params)
+    job = out.get("job")
+    if isinstance(job, dict):
+        out["job"] = {"inline": job.get("name")}
+    return out
+
+
+def _peer_of(writer: asyncio.StreamWriter) -> Peer:
+    sock = writer.get_extra_info("socket")
+    try:
+        raw = sock.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i"))
+        pid, uid, gid = struct.unpack("3i", raw)
+        return Peer(pid, uid, gid)
+    except (OSError, AttributeError):
+        return Peer(-1, -1, -1)
+
+
+def _is_listening(path: Path) -> bool:
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.settimeout(0.5)
+    try:
+        s.connect(str(path))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
