@@ -29,8 +29,8 @@ N_INT_STATE = 7
 # --- configuration vector --------------------------------------------------------------------------
 (C_BIN, C_RBIN, C_H, C_W, C_TAU_US, C_HOT, C_PERIOD_US, C_Q_POS, C_Q_REL, C_Q_R, C_SEL_PX,
  C_SEL_LOST_PX, C_CONF_LOST, C_CONF_FOUND, C_IDEAL, C_FX, C_FY, C_CX, C_CY, C_WARP, C_LATENCY_US,
- C_R_MIN, C_RECENTRE) = range(23)
-N_CONFIG = 23
+ C_R_MIN, C_RECENTRE, C_HOLE_R_M, C_R_SIGMA) = range(25)
+N_CONFIG = 25
 # --- motion vector: camera twist in C [vx, vy, vz, wx, wy, wz] and depth Z ---------------------------
 M_Z = 6
 N_MOTION = 7
@@ -182,16 +182,23 @@ def _roll(A, tmp, dk, dj, di, fill):
 
 
 @njit(cache=True)
-def select_peak(A, a0, b0, bin_, track_a, track_b, sel_px):
-    """The peak nearest the prediction: argmax over (a, b) of max_r H̄ · exp(−|(a, b) − track|² / 2σ²).
+def select_peak(A, a0, b0, r0, bin_, rbin, track_a, track_b, sel_px, r_exp, r_sigma):
+    """The peak nearest the prediction: argmax over (a, b, r) of
+    H̄ · exp(−|(a, b) − track|² / 2σ²) · exp(−(r − r_exp)² / 2σ_r²)  (σ_r ≤ 0: no radius prior).
 
     Eq. 19 is a plain argmax; the proximity prior is what keeps a neighbouring hole from stealing the
-    track.  Returns (k, j, i).
+    track, the radius prior (r_exp = F·R/Z) what prefers the near rim of a thick plate over its far rim.
+    Returns (k, j, i).
     """
     nr, nb, na = A.shape
     best = -1.0
     bk, bj, bi = 0, 0, 0
     inv = 1.0 / (2.0 * sel_px * sel_px)
+    gr = np.ones(nr)
+    if r_sigma > 0.0:
+        for k in range(nr):
+            dr = r0 + k * rbin - r_exp
+            gr[k] = math.exp(-dr * dr / (2.0 * r_sigma * r_sigma))
     for j in range(nb):
         db = b0 + j * bin_ - track_b
         for i in range(na):
@@ -200,8 +207,8 @@ def select_peak(A, a0, b0, bin_, track_a, track_b, sel_px):
             m = -1.0
             mk = 0
             for k in range(nr):
-                if A[k, j, i] > m:
-                    m = A[k, j, i]
+                if A[k, j, i] * gr[k] > m:
+                    m = A[k, j, i] * gr[k]
                     mk = k
             s = m * g
             if s > best:
@@ -265,7 +272,9 @@ def predict(A, tmp, st, si, cfg, motion):
     st[TOTAL] = 1.0
     # inference bookkeeping (eq. 19 + proximity prior)
     sel = cfg[C_SEL_LOST_PX] if si[LOST] == 1 else cfg[C_SEL_PX]
-    k, j, i = select_peak(A, st[A0], st[B0], bin_, st[TRACK_A], st[TRACK_B], sel)
+    r_exp = 0.5 * (cfg[C_FX] + cfg[C_FY]) * cfg[C_HOLE_R_M] / motion[M_Z]
+    k, j, i = select_peak(A, st[A0], st[B0], st[R0], bin_, rbin, st[TRACK_A], st[TRACK_B], sel, r_exp,
+                          cfg[C_R_SIGMA])
     rel = A[k, j, i] * ncell
     st[PEAK_REL] = rel
     conf = (rel - 1.0) / (cfg[C_IDEAL] - 1.0)

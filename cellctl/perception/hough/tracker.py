@@ -76,15 +76,16 @@ class HoughConfig:
     radius_half_range_px: float = 1.0    # radius cells: r_expected ± this
     radius_bin_px: float = 0.5
     vote_halfwidth_px: float = 0.75      # h of the vote kernel K(d/h)
-    memory_events: float = 1000.0        # 1/w: forgetting per (full-ring) vote
+    memory_events: float = 500.0         # 1/w: forgetting per (full-ring) vote
     pixel_tau_us: float = 20_000.0       # per-pixel count decay; 0 disables the pixel weight
     hot_pixel_count: float = 30.0        # a pixel with more recent events than this is ignored
     period_us: int = 1000                # prediction step (paper: 100 Hz)
-    q_pos_px2_per_s: float = 0.5         # random-walk variance rate of the centre
+    q_pos_px2_per_s: float = 0.05        # random-walk variance rate of the centre
     q_rel: float = 0.05                  # relative uncertainty of the predicted shift (F, Z, twist)
     q_r_px2_per_s: float = 0.05          # random-walk variance rate of the radius
     select_sigma_px: float = 2.0         # proximity prior of the peak selection while tracking
     select_sigma_lost_px: float = 6.0    # ... while lost
+    radius_prior_sigma_px: float = 0.5   # prefer r near F·R/Z in the peak selection (0: no prior)
     confidence_lost: float = 0.15
     confidence_found: float = 0.30
     warp_events: bool = True             # carry events to t_H with the predicted image velocity
@@ -111,6 +112,7 @@ class HoughConfig:
             "q_r_px2_per_s": self.q_r_px2_per_s >= 0,
             "select_sigma_px": self.select_sigma_px > 0,
             "select_sigma_lost_px": self.select_sigma_lost_px > 0,
+            "radius_prior_sigma_px": self.radius_prior_sigma_px >= 0,
             "confidence_found": 0 <= self.confidence_lost <= self.confidence_found <= 1,
             "recentre_cells": self.recentre_cells >= 1,
             "covariance_floor_px": self.covariance_floor_px >= 0,
@@ -230,6 +232,8 @@ class HoughTracker:
         cfg[K.C_LATENCY_US] = c.event_latency_us
         cfg[K.C_R_MIN] = r_min
         cfg[K.C_RECENTRE] = c.recentre_cells
+        cfg[K.C_HOLE_R_M] = 0.5 * c.hole_diameter_m
+        cfg[K.C_R_SIGMA] = c.radius_prior_sigma_px
         cfg[K.C_IDEAL] = 2.0  # placeholder for the ideal-circle run below
         cfg[K.C_IDEAL] = self._ideal_contrast()
         self._last_t = int(t0_us)
@@ -320,8 +324,9 @@ class HoughTracker:
         nr, nb, na = A.shape
         ncell = A.size
         sel = c.select_sigma_lost_px if self._si[K.LOST] else c.select_sigma_px
-        k, j, i = K.select_peak(A, self._st[K.A0], self._st[K.B0], c.bin_px,
-                                self._st[K.TRACK_A], self._st[K.TRACK_B], sel)
+        r_exp = 0.5 * (self.intrinsics.fx + self.intrinsics.fy) * 0.5 * c.hole_diameter_m / self._motion[K.M_Z]
+        k, j, i = K.select_peak(A, self._st[K.A0], self._st[K.B0], self._st[K.R0], c.bin_px, c.radius_bin_px,
+                                self._st[K.TRACK_A], self._st[K.TRACK_B], sel, r_exp, c.radius_prior_sigma_px)
         mean = 1.0 / ncell
         rel = A[k, j, i] / mean
         conf = float(np.clip((rel - 1.0) / (self._cfg[K.C_IDEAL] - 1.0), 0.0, 1.0))
