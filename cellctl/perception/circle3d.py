@@ -39,6 +39,7 @@ class RimFit:
     sectors: int  # occupied angular sectors of the inliers (of 12)
     balance: float  # length of the mean unit vector from centre to inlier intersections (0: balanced)
     converged: bool
+    ring_contrast: float = np.inf  # ray density (per area) on the rim band / just outside it
 
     @property
     def centre_std(self) -> Array:
@@ -66,11 +67,13 @@ def _intersections(C: Array, d: Array, c: Array, n: Array) -> tuple[Array, Array
 
 def fit_rim_circle(centres: ArrayLike, directions: ArrayLike, centre0: ArrayLike, normal: ArrayLike,
                    scale: float, radius0: float | None = None, iterations: int = 30,
-                   n_sectors: int = 12) -> RimFit:
+                   n_sectors: int = 12, outer_limit: float | None = None) -> RimFit:
     """Fit a circle (centre, radius) with fixed normal to rays ``(C_k, d_k)`` (module docstring).
 
     ``scale`` (m) is the expected residual of a good ray (about a pixel's footprint); it sets the Huber
-    threshold (1.5 × scale) and the inlier gate (3 × scale).
+    threshold (1.5 × scale) and the inlier gate (3 × scale).  ``outer_limit`` (m from the centre, the
+    cluster's gate) bounds the band outside the rim used for ``ring_contrast``: a rim has its rays on a
+    thin ring and few just outside it (the plate); a cluster of unrelated rays fills its gate evenly.
     """
     C = np.atleast_2d(np.asarray(centres, dtype=float))
     d = np.atleast_2d(np.asarray(directions, dtype=float))
@@ -135,5 +138,15 @@ def fit_rim_circle(centres: ArrayLike, directions: ArrayLike, centre0: ArrayLike
     sectors = int((hist >= min_count).sum())
     balance = float(np.linalg.norm(ph[inl].mean(axis=0))) if inl.any() else 1.0
     mad = float(np.median(np.abs(res - np.median(res)))) * 1.4826
+    band = 2.5 * max(scale, mad)
+    r_out = abs(r) + 2.0 * band if outer_limit is None else min(abs(r) + 2.0 * band, outer_limit)
+    contrast = np.inf
+    if r_out > abs(r) + band:
+        ring_n = np.count_nonzero(np.abs(res) < band)
+        out_n = np.count_nonzero((rho >= abs(r) + band) & (rho < r_out))
+        ring_area = np.pi * ((abs(r) + band) ** 2 - max(abs(r) - band, 0.0) ** 2)
+        out_area = np.pi * (r_out ** 2 - (abs(r) + band) ** 2)
+        contrast = (ring_n / ring_area) / max(out_n / out_area, 1.0 / out_area)
     return RimFit(centre=c, radius=abs(r), normal=n, cov=cov, rms=mad, n_rays=int(C.shape[0]),
-                  n_inliers=int(inl.sum()), sectors=sectors, balance=balance, converged=converged)
+                  n_inliers=int(inl.sum()), sectors=sectors, balance=balance, converged=converged,
+                  ring_contrast=float(contrast))

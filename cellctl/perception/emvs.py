@@ -375,10 +375,15 @@ class DisparitySpaceImage:
         return int(n)
 
     def confidence_map(self) -> tuple[Array, Array]:
-        """EMVS confidence (max density along each pixel's depth column) and sub-plane depth (m)."""
+        """EMVS confidence (max density along each pixel's depth column) and sub-plane depth (m).
+
+        A column whose maximum lies on the first or last plane has no maximum *inside* the volume (the
+        feature is outside the depth range): its confidence is set to 0.
+        """
         V = self.votes
         k = np.argmax(V, axis=2)
         conf = np.take_along_axis(V, k[..., None], axis=2)[..., 0].astype(np.float64)
+        conf[(k == 0) | (k == V.shape[2] - 1)] = 0.0
         N = V.shape[2]
         km = np.clip(k, 1, N - 2)
         c0 = np.take_along_axis(V, (km - 1)[..., None], axis=2)[..., 0].astype(np.float64)

@@ -30,7 +30,8 @@ from numpy.typing import ArrayLike, NDArray
 from cellctl.perception.circle3d import RimFit, fit_rim_circle
 from cellctl.perception.dlt import DltError, triangulate_rays
 from cellctl.perception.emvs import DisparitySpaceImage, PoseTrack, ReferenceView, event_rays, gate_events
-from cellctl.perception.plane import Plane, PlaneFitError, fit_plane_ransac, hole_frames, workpiece_frame
+from cellctl.perception.plane import (Plane, PlaneFitError, fit_plane_ransac, fit_planes_sequential, hole_frames,
+                                     workpiece_frame)
 
 __all__ = ["LocalizationConfig", "LocalizationError", "LocalizedHole", "WorkpieceLocalization",
            "RejectedCandidate", "localize_workpiece"]
@@ -58,15 +59,19 @@ class LocalizationConfig:
     pose_step: float = 500.0       # spacing of pose samples (timestamp units; µs → 0.5 ms)
     hole_diameter_min: float = 0.002
     hole_diameter_max: float = 0.014
-    min_separation: float = 0.008  # two holes are at least this far apart, centre to centre (m)
+    min_separation: float = 0.02   # two holes are at least this far apart, centre to centre (m)
     max_candidates: int = 96
     min_peak_fraction: float = 0.03  # candidate density ≥ this × the strongest blob's
     min_roundness: float = 0.2
-    max_fit_events: int = 4000     # rays per cluster used in the fits (evenly subsampled)
+    max_fit_events: int = 4000     # rays per cluster used in the final fits (evenly subsampled)
+    detect_events: int = 400_000   # events (a subsample) used to detect holes on a plate hypothesis
+    detect_fit_events: int = 800   # rays per candidate in the detection fits
+    plate_hypotheses: int = 3      # planes of the coarse sweep tried as the plate, nearest first
     min_hole_events: int = 40
     min_sectors: int = 9           # of 12 angular sectors around the centre that must hold rim rays
     max_balance: float = 0.35
     max_relative_rms: float = 0.35
+    min_ring_contrast: float = 3.0  # ray density on the rim band / just outside it
     plane_threshold: float = 0.003  # hole centres farther than this from the plane are outliers (m)
     pixel_noise: float = 0.7       # expected event position error (px), sets the fits' residual scale
 
@@ -81,6 +86,7 @@ class LocalizationConfig:
             ("pose_step", self.pose_step > 0, "> 0"),
             ("plane_threshold", self.plane_threshold > 0, "> 0"),
             ("min_sectors", 0 <= self.min_sectors <= 12, "in [0, 12]"),
+            ("min_separation", self.min_separation > self.hole_diameter_max, "> hole_diameter_max"),
         ]
         for key, ok, what in checks:
             if not ok:
@@ -139,9 +145,9 @@ def _facing_rotation(normal: Array, x_hint: Array) -> Array:
 
 
 def _fit_cluster(C: Array, d: Array, start: Array, normal: Array, scale: float,
-                 cfg: LocalizationConfig) -> tuple[RimFit | None, str]:
+                 cfg: LocalizationConfig, min_events: int, gate: float) -> tuple[RimFit | None, str]:
     try:
-        fit = fit_rim_circle(C, d, start, normal, scale)
+        fit = fit_rim_circle(C, d, start, normal, scale, outer_limit=gate)
     except ValueError as exc:
         return None, f"rim fit: {exc}"
     r = fit.radius
@@ -150,16 +156,129 @@ def _fit_cluster(C: Array, d: Array, start: Array, normal: Array, scale: float,
     if not (0.5 * cfg.hole_diameter_min <= r <= 0.5 * cfg.hole_diameter_max):
         return fit, f"diameter {2e3 * r:.1f} mm outside [{1e3 * cfg.hole_diameter_min:.1f}, " \
                     f"{1e3 * cfg.hole_diameter_max:.1f}] mm"
-    if fit.n_inliers < cfg.min_hole_events:
-        return fit, f"{fit.n_inliers} rim rays < {cfg.min_hole_events}"
+    if fit.n_inliers < min_events:
+        return fit, f"{fit.n_inliers} rim rays < {min_events}"
     if fit.sectors < cfg.min_sectors:
         return fit, f"rim rays in {fit.sectors}/12 sectors < {cfg.min_sectors} (not a closed contour)"
     if fit.balance > cfg.max_balance:
         return fit, f"rim rays unbalanced ({fit.balance:.2f} > {cfg.max_balance})"
+    if fit.ring_contrast < cfg.min_ring_contrast:
+        return fit, f"rays fill the cluster (ring contrast {fit.ring_contrast:.1f} < {cfg.min_ring_contrast})"
     if fit.rms > cfg.max_relative_rms * r + scale:
         return fit, f"residual {1e3 * fit.rms:.2f} mm > {cfg.max_relative_rms} × radius + " \
                     f"{1e3 * scale:.2f} mm"
     return fit, ""
+
+
+@dataclass
+class _Detection:
+    """Holes found on one plate hypothesis (a plate-facing DSI voted by a subsample of the events)."""
+
+    plate: Plane
+    normal: Array        # into the plate
+    dsi: DisparitySpaceImage
+    fits: list[tuple[RimFit, Array]]
+    rejected: list[RejectedCandidate]
+    depth: float
+
+
+def _plate_hypotheses(u: Array, v: Array, t: NDArray, track: PoseTrack, K: Array,
+                      resolution: tuple[int, int], cfg: LocalizationConfig) -> list[Plane]:
+    """Planes of the coarse DSI's dense voxels (sequential RANSAC), nearest to the cameras first."""
+    view0 = ReferenceView.covering(track, K, resolution, cfg.z_min, cfg.z_max, scale=cfg.coarse_scale,
+                                   max_size=cfg.max_dsi_size // 2)
+    dsi0 = DisparitySpaceImage(view0, cfg.z_min, cfg.z_max, cfg.coarse_planes)
+    stride = max(1, int(np.ceil(u.size / cfg.coarse_events)))
+    dsi0.vote(u, v, t, track, K, stride=stride)
+    pk0 = dsi0.peaks(blob_sigma_px=1.0, min_separation_px=2.0, min_density=0.0, min_roundness=-1.0,
+                     max_peaks=800)
+    if len(pk0) < 10:
+        raise LocalizationError("coarse sweep: too few dense voxels to find the plate "
+                                f"({len(pk0)}); is the plate within [{cfg.z_min}, {cfg.z_max}] m?")
+    # dense = well above the mean ray density of the volume (where rays do not meet)
+    dens = np.array([p.density for p in pk0])
+    dense = dens >= max(0.2 * dens.max(), 4.0 * float(dsi0.votes.mean()))
+    if np.count_nonzero(dense) < 10:
+        raise LocalizationError("coarse sweep: fewer than 10 voxels where rays meet; no plate in "
+                                f"[{cfg.z_min}, {cfg.z_max}] m?")
+    pts = np.array([p.point_B for p in pk0])[dense]
+    z_mid = float(np.median([p.z for p, k in zip(pk0, dense) if k]))
+    tol = float(np.clip(z_mid ** 2 * (dsi0.inv_z[0] - dsi0.inv_z[1]), 0.006, 0.03))
+    planes = fit_planes_sequential(pts, threshold=tol, max_planes=cfg.plate_hypotheses,
+                                   min_points=max(6, pts.shape[0] // 25), iterations=300,
+                                   weights=dens[dense])
+    if not planes:
+        raise LocalizationError("coarse sweep: no plane among the dense voxels")
+    C_scan = track.C.mean(axis=0)
+    out = []
+    for pl, _ in planes:
+        n = pl.normal if (pl.centroid - C_scan) @ pl.normal > 0 else -pl.normal
+        out.append(Plane(normal=n, offset=float(n @ pl.centroid), centroid=pl.centroid, inliers=pl.inliers,
+                         rms=pl.rms))
+    out.sort(key=lambda pl: float((pl.centroid - C_scan) @ pl.normal))
+    return out
+
+
+def _detect_on_plane(plate: Plane, u: Array, v: Array, t: NDArray, track: PoseTrack, K: Array,
+                     resolution: tuple[int, int], cfg: LocalizationConfig, x_hint: Array,
+                     stride: int) -> _Detection:
+    """Plate-facing DSI with every ``stride``-th event → blob candidates → clusters → rim fits."""
+    n0 = plate.normal
+    C_mean = track.C.mean(axis=0)
+    depth = float((plate.centroid - C_mean) @ n0)
+    if depth <= cfg.plate_margin:
+        raise LocalizationError(f"plate plane {depth:.3f} m from the cameras; not in front of them")
+    zf0, zf1 = depth - cfg.plate_margin, depth + cfg.plate_margin
+    n_fine = int(np.ceil(2 * cfg.plate_margin / cfg.plate_plane_step)) + 1
+    view = ReferenceView.covering(track, K, resolution, zf0, zf1, scale=cfg.fine_scale,
+                                  max_size=cfg.max_dsi_size, B_R_R=_facing_rotation(n0, x_hint))
+    dsi = DisparitySpaceImage(view, zf0, zf1, n_fine)
+    us, vs, ts = (np.ascontiguousarray(a[::stride]) for a in (u, v, t))
+    dsi.vote(us, vs, ts, track, K)
+    pitch = depth / view.f
+    r_mid = 0.25 * (cfg.hole_diameter_min + cfg.hole_diameter_max)
+    peaks = dsi.peaks(blob_sigma_px=max(1.0, 0.7 * r_mid / pitch),
+                      min_separation_px=max(2.0, 0.5 * cfg.min_separation / pitch),
+                      min_density=0.0, min_roundness=cfg.min_roundness, max_peaks=4 * cfg.max_candidates)
+    if peaks:
+        top = peaks[0].density
+        peaks = [p for p in peaks if p.density >= cfg.min_peak_fraction * top][:cfg.max_candidates]
+    rejected: list[RejectedCandidate] = []
+    fits: list[tuple[RimFit, Array]] = []
+    if not peaks:
+        return _Detection(plate, n0, dsi, fits, rejected, depth)
+    X = np.array([p.point_B for p in peaks])
+    gate = _gate_radius(cfg, pitch)
+    clusters = gate_events(us, vs, ts, track, K, dsi, X, gate)
+    scale = cfg.pixel_noise * depth / float(0.5 * (K[0, 0] + K[1, 1]))
+    min_events = max(8, int(np.ceil(cfg.min_hole_events / stride)))
+    for p, idx in zip(peaks, clusters):
+        if idx.size < min_events:
+            rejected.append(RejectedCandidate(p.point_B, f"{idx.size} rays in the cluster (of 1/{stride})"))
+            continue
+        if idx.size > cfg.detect_fit_events:
+            idx = idx[np.linspace(0, idx.size - 1, cfg.detect_fit_events).astype(np.int64)]
+        Cr, dr = event_rays(us[idx], vs[idx], ts[idx], track, K)
+        fit, why = _fit_cluster(Cr, dr, p.point_B, n0, scale, cfg, min_events, gate)
+        if why:
+            rejected.append(RejectedCandidate(p.point_B if fit is None else fit.centre, why))
+            continue
+        fits.append((fit, p.point_B))
+    fits.sort(key=lambda f: -f[0].n_inliers)
+    unique: list[tuple[RimFit, Array]] = []
+    for f in fits:
+        if any(np.linalg.norm(f[0].centre - g[0].centre) < max(0.5 * cfg.min_separation, 2 * g[0].radius)
+               for g in unique):
+            rejected.append(RejectedCandidate(f[0].centre, "duplicate of a stronger hole"))
+            continue
+        unique.append(f)
+    return _Detection(plate, n0, dsi, unique, rejected, depth)
+
+
+def _gate_radius(cfg: LocalizationConfig, pitch: float) -> float:
+    # wide enough to see the plate just outside the largest rim (the ring-contrast test needs it)
+    gate = 0.8 * cfg.hole_diameter_max + 2.0 * pitch
+    return min(gate, 0.5 * cfg.min_separation + pitch)
 
 
 def localize_workpiece(u: ArrayLike, v: ArrayLike, t: ArrayLike,
@@ -193,138 +312,98 @@ def localize_workpiece(u: ArrayLike, v: ArrayLike, t: ArrayLike,
     track = _as_track(poses, tt, cfg.pose_step)
     tm["poses"] = time.perf_counter() - t_start
 
-    # 1. coarse sweep → plate plane
+    # 1. coarse sweep → plate hypotheses (planes of dense voxels, nearest first)
     t0 = time.perf_counter()
-    view0 = ReferenceView.covering(track, Km, resolution, cfg.z_min, cfg.z_max, scale=cfg.coarse_scale,
-                                   max_size=cfg.max_dsi_size // 2)
-    dsi0 = DisparitySpaceImage(view0, cfg.z_min, cfg.z_max, cfg.coarse_planes)
-    stride = max(1, int(np.ceil(uu.size / cfg.coarse_events)))
-    dsi0.vote(uu, vv, tt, track, Km, stride=stride)
-    pk0 = dsi0.peaks(blob_sigma_px=1.0, min_separation_px=2.0, min_density=0.0, min_roundness=-1.0,
-                     max_peaks=600)
-    if len(pk0) < 10:
-        raise LocalizationError("coarse sweep: too few dense voxels to find the plate "
-                                f"({len(pk0)}); is the plate within [{cfg.z_min}, {cfg.z_max}] m?")
-    dens0 = np.array([p.density for p in pk0])
-    strong = dens0 >= 0.2 * dens0.max()
-    pts = np.array([p.point_B for p in pk0])[strong]
-    z_mid = float(np.median([p.z for p in pk0]))
-    tol = float(np.clip(z_mid ** 2 * (dsi0.inv_z[0] - dsi0.inv_z[1]), 0.006, 0.03))
-    try:
-        plate0 = fit_plane_ransac(pts, threshold=tol, iterations=300, weights=dens0[strong])
-    except PlaneFitError as exc:
-        raise LocalizationError(f"coarse sweep: no plate plane ({exc})") from exc
-    n0 = plate0.normal if (plate0.centroid - track.C.mean(axis=0)) @ plate0.normal > 0 else -plate0.normal
+    hyps = _plate_hypotheses(uu, vv, tt, track, Km, resolution, cfg)
     tm["coarse_dsi"] = time.perf_counter() - t0
 
-    # 2. plate-facing sweep
+    # 2. detection on each hypothesis with a subsample: the plate is the nearest plane that holds ≥ 3
+    #    holes (the table behind it may hold more texture, a plane mixing both holds fewer holes)
     t0 = time.perf_counter()
     x_hint = track.R[track.R.shape[0] // 2][:, 0]
-    B_R_R = _facing_rotation(n0, x_hint)
     C_mean = track.C.mean(axis=0)
-    depth = float((plate0.centroid - C_mean) @ n0)
-    if depth <= cfg.plate_margin:
-        raise LocalizationError(f"coarse sweep: plate plane {depth:.3f} m from the cameras; not in front")
-    zf0, zf1 = depth - cfg.plate_margin, depth + cfg.plate_margin
-    n_fine = int(np.ceil(2 * cfg.plate_margin / cfg.plate_plane_step)) + 1
-    view = ReferenceView.covering(track, Km, resolution, zf0, zf1, scale=cfg.fine_scale,
-                                  max_size=cfg.max_dsi_size, B_R_R=B_R_R)
-    dsi = DisparitySpaceImage(view, zf0, zf1, n_fine)
-    dsi.vote(uu, vv, tt, track, Km)
-    tm["fine_dsi"] = time.perf_counter() - t0
-
-    # 3. candidates
-    t0 = time.perf_counter()
-    pitch = depth / view.f  # metres per reference pixel at the plate
-    r_mid = 0.25 * (cfg.hole_diameter_min + cfg.hole_diameter_max)
-    peaks = dsi.peaks(blob_sigma_px=max(1.0, 0.7 * r_mid / pitch),
-                      min_separation_px=max(2.0, 0.5 * cfg.min_separation / pitch),
-                      min_density=0.0, min_roundness=cfg.min_roundness, max_peaks=4 * cfg.max_candidates)
-    if peaks:
-        top = peaks[0].density
-        peaks = [p for p in peaks if p.density >= cfg.min_peak_fraction * top][:cfg.max_candidates]
-    tm["peaks"] = time.perf_counter() - t0
-    if not peaks:
-        raise LocalizationError("plate sweep: no blob-like dense voxels (no hole candidates)")
-
-    # 4. clusters
-    t0 = time.perf_counter()
-    X = np.array([p.point_B for p in peaks])
-    gate = 0.5 * cfg.hole_diameter_max + 2.0 * pitch
-    gate = min(gate, 0.5 * cfg.min_separation + pitch) if cfg.min_separation > 0 else gate
-    clusters = gate_events(uu, vv, tt, track, Km, dsi, X, gate)
-    tm["gate"] = time.perf_counter() - t0
-
-    # 5. fits per cluster
-    t0 = time.perf_counter()
-    rejected: list[RejectedCandidate] = []
-    fits: list[tuple[RimFit, Array, NDArray]] = []
-    scale = cfg.pixel_noise * depth / float(0.5 * (Km[0, 0] + Km[1, 1]))
-    for p, idx in zip(peaks, clusters):
-        if idx.size < cfg.min_hole_events:
-            rejected.append(RejectedCandidate(p.point_B, f"{idx.size} rays in the cluster"))
-            continue
-        if idx.size > cfg.max_fit_events:
-            idx = idx[np.linspace(0, idx.size - 1, cfg.max_fit_events).astype(np.int64)]
-        Cr, dr = event_rays(uu[idx], vv[idx], tt[idx], track, Km)
+    stride = max(1, int(np.ceil(uu.size / cfg.detect_events)))
+    dets: list[_Detection] = []
+    notes: list[str] = []
+    for pl in hyps:
         try:
-            p_dlt = triangulate_rays(Cr, dr)
-        except DltError as exc:
-            rejected.append(RejectedCandidate(p.point_B, str(exc)))
+            det = _detect_on_plane(pl, uu, vv, tt, track, Km, resolution, cfg, x_hint, stride)
+        except LocalizationError as exc:
+            notes.append(str(exc))
             continue
-        fit, why = _fit_cluster(Cr, dr, p.point_B, n0, scale, cfg)
-        if why:
-            rejected.append(RejectedCandidate(p.point_B if fit is None else fit.centre, why))
-            continue
-        fits.append((fit, p_dlt, idx))
-    # duplicates: two candidates on one rim
-    fits.sort(key=lambda f: -f[0].n_inliers)
-    unique: list[tuple[RimFit, Array, NDArray]] = []
-    for f in fits:
-        if any(np.linalg.norm(f[0].centre - g[0].centre) < max(0.5 * cfg.min_separation, 2 * g[0].radius)
-               for g in unique):
-            rejected.append(RejectedCandidate(f[0].centre, "duplicate of a stronger hole"))
-            continue
-        unique.append(f)
-    tm["fits"] = time.perf_counter() - t0
+        dets.append(det)
+        if len(det.fits) >= 3:
+            break
+    if not dets:
+        raise LocalizationError("no usable plate plane: " + "; ".join(notes))
+    det = next((d for d in dets if len(d.fits) >= 3), max(dets, key=lambda d: len(d.fits)))
+    rejected = list(det.rejected)
+    tm["detect"] = time.perf_counter() - t0
+    if len(det.fits) < 3:
+        raise LocalizationError(f"found {len(det.fits)} hole(s) on the best of {len(dets)} plate plane(s); "
+                                f"the workpiece plane needs at least 3 ({len(rejected)} candidates rejected)")
 
-    # 6. plane through the centres, refit with its normal, frames
+    # 3. refinement with every event: clusters around the detected holes, plane through their centres,
+    #    rim fits with the plane's normal, outliers off the plane rejected, frames
     t0 = time.perf_counter()
-    if len(unique) < 3:
-        raise LocalizationError(f"found {len(unique)} hole(s); the workpiece plane needs at least 3 "
-                                f"({len(rejected)} candidates rejected)")
-    centres = np.array([f[0].centre for f in unique])
+    depth = det.depth
+    pitch = depth / det.dsi.view.f
+    scale = cfg.pixel_noise * depth / float(0.5 * (Km[0, 0] + Km[1, 1]))
+    centres = np.array([f[0].centre for f in det.fits])
     try:
         plane = fit_plane_ransac(centres, threshold=cfg.plane_threshold)
     except PlaneFitError as exc:
         raise LocalizationError(f"hole centres: {exc}") from exc
     n = plane.normal if (plane.centroid - C_mean) @ plane.normal > 0 else -plane.normal
-    kept: list[tuple[RimFit, Array, NDArray]] = []
-    for f, inl in zip(unique, plane.inliers):
+    if np.count_nonzero(plane.inliers) < 3:
+        n = det.normal
+    gate = _gate_radius(cfg, pitch)
+    clusters = gate_events(uu, vv, tt, track, Km, det.dsi, centres, gate)
+    tm["gate"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    kept: list[tuple[RimFit, Array, int]] = []
+    for (f, _), inl, idx in zip(det.fits, plane.inliers, clusters):
         if not inl:
-            rejected.append(RejectedCandidate(f[0].centre, f"off the plate plane by "
-                                              f"{1e3 * plane.distance(f[0].centre)[0]:.1f} mm"))
+            rejected.append(RejectedCandidate(f.centre, f"off the plate plane by "
+                                              f"{1e3 * plane.distance(f.centre)[0]:.1f} mm"))
             continue
-        idx = f[2]
+        n_all = int(idx.size)
+        if idx.size > cfg.max_fit_events:
+            idx = idx[np.linspace(0, idx.size - 1, cfg.max_fit_events).astype(np.int64)]
         Cr, dr = event_rays(uu[idx], vv[idx], tt[idx], track, Km)
-        fit2, why = _fit_cluster(Cr, dr, f[0].centre, n, scale, cfg)
-        kept.append((fit2 if fit2 is not None and not why else f[0], f[1], idx))
+        try:
+            p_dlt = triangulate_rays(Cr, dr)
+        except DltError:
+            p_dlt = np.full(3, np.nan)
+        fit2, why = _fit_cluster(Cr, dr, f.centre, n, scale, cfg, cfg.min_hole_events, gate)
+        if why:
+            rejected.append(RejectedCandidate(f.centre, f"with all events: {why}"))
+            continue
+        kept.append((fit2, p_dlt, n_all))
+    tm["fits"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
     if len(kept) < 3:
-        raise LocalizationError(f"{len(kept)} holes on the plate plane; at least 3 are needed")
+        raise LocalizationError(f"{len(kept)} holes on the plate plane after refinement; at least 3 are needed")
     centres = np.array([k[0].centre for k in kept])
     try:
         plane = fit_plane_ransac(centres, threshold=cfg.plane_threshold)
     except PlaneFitError as exc:
         raise LocalizationError(f"hole centres: {exc}") from exc
+    final = [k for k, inl in zip(kept, plane.inliers) if inl]
+    for k, inl in zip(kept, plane.inliers):
+        if not inl:
+            rejected.append(RejectedCandidate(k[0].centre, f"off the plate plane by "
+                                              f"{1e3 * plane.distance(k[0].centre)[0]:.1f} mm"))
+    centres = np.array([k[0].centre for k in final])
     B_T_W = workpiece_frame(plane, centres, C_mean, x_hint)
     n = B_T_W[:3, 2]
     on_plane = plane.project(centres)
     frames = hole_frames(B_T_W, on_plane)
     holes = []
-    for k, (f, p_dlt, idx) in enumerate(kept):
+    for k, (f, p_dlt, n_all) in enumerate(final):
         holes.append(LocalizedHole(
             centre_B=on_plane[k], normal_B=n.copy(), diameter=2 * f.radius, diameter_std=2 * f.radius_std,
-            centre_std=f.centre_std, B_T_h=frames[k], dlt_point_B=p_dlt, n_events=int(idx.size),
+            centre_std=f.centre_std, B_T_h=frames[k], dlt_point_B=p_dlt, n_events=n_all,
             rms=f.rms, off_plane=float(plane.distance(f.centre)[0])))
     tm["plane"] = time.perf_counter() - t0
     tm["total"] = time.perf_counter() - t_start

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Plane", "PlaneFitError", "fit_plane_svd", "fit_plane_ransac", "workpiece_frame", "hole_frames"]
+__all__ = ["Plane", "PlaneFitError", "fit_plane_svd", "fit_plane_ransac", "fit_planes_sequential",
+           "workpiece_frame", "hole_frames"]
 
 Array = NDArray[np.float64]
 
@@ -114,6 +115,32 @@ def fit_plane_ransac(points: ArrayLike, threshold: float, iterations: int = 200,
     d = P[mask] @ pl.normal - pl.offset
     return Plane(normal=pl.normal, offset=pl.offset, centroid=pl.centroid, inliers=mask,
                  rms=float(np.sqrt(np.mean(d * d))))
+
+
+def fit_planes_sequential(points: ArrayLike, threshold: float, max_planes: int = 3, min_points: int = 10,
+                          iterations: int = 200, seed: int = 0,
+                          weights: ArrayLike | None = None) -> list[tuple[Plane, NDArray[np.int64]]]:
+    """Sequential RANSAC: the dominant plane, then the dominant plane of what is left, and so on.
+
+    Returns ``(plane, indices of its inliers in points)`` for up to ``max_planes`` planes that each hold
+    at least ``min_points`` points.
+    """
+    P = np.atleast_2d(np.asarray(points, dtype=float))
+    w = None if weights is None else np.asarray(weights, dtype=float)
+    left = np.arange(P.shape[0])
+    out: list[tuple[Plane, NDArray[np.int64]]] = []
+    for k in range(max_planes):
+        if left.size < max(3, min_points):
+            break
+        try:
+            pl = fit_plane_ransac(P[left], threshold, iterations, seed + k, None if w is None else w[left])
+        except PlaneFitError:
+            break
+        if pl.inliers.sum() < min_points:
+            break
+        out.append((pl, left[pl.inliers]))
+        left = left[~pl.inliers]
+    return out
 
 
 def workpiece_frame(plane: Plane, centres: ArrayLike, camera_centre: ArrayLike,
