@@ -111,6 +111,7 @@ class CellController:
         self._arm_ready = False
         self._closing = False
         self._paths: dict[str, str] = {}
+        self._ended_job_id: int | None = None
 
     # == life cycle =====================================================================================
 
@@ -407,7 +408,9 @@ class CellController:
         err = kwargs.get("error")
         if reason is None and err is not None:
             reason = f"{type(err).__name__}: {err}"
-        self.journal.record_transition(source, target, event, reason, self.job_id)
+        job_id = self.job_id if self.job_id is not None else self._ended_job_id
+        self._ended_job_id = None
+        self.journal.record_transition(source, target, event, reason, job_id)
 
     # -- safe exits, one per state ------------------------------------------------------------------------
 
@@ -561,6 +564,7 @@ class CellController:
 
     def _end_job_context(self) -> None:
         if self.job_id is not None:
+            self._ended_job_id = self.job_id  # the transition that ended the job still belongs to it
             jobs = self.journal.jobs(limit=1)
             self.last_job = jobs[0] if jobs else None
             unbind_context("job")
@@ -589,7 +593,8 @@ class CellController:
             await self.arm.close()
         except Exception:  # noqa: BLE001 — a fresh start; nothing to close is fine
             pass
-        await asyncio.wait_for(self.arm.connect(s.connect_timeout_s), s.connect_timeout_s + 2.0)
+        # the driver honours its own timeout; this bound is the backstop against one that hangs
+        await asyncio.wait_for(self.arm.connect(s.connect_timeout_s), 1.5 * s.connect_timeout_s + 0.5)
         deadline = time.monotonic() + s.first_state_timeout_s
         while self.arm.state is None:
             if time.monotonic() > deadline:

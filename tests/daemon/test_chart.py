@@ -1,0 +1,219 @@
+"""The statechart's behaviour and safe exits, with a fake Arm object (unit tests of the state machine)."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from cellctl.drivers.arm import ArmFault
+from cellctl.fsm.chart import SAFE_EXITS, CellChart
+from cellctl.fsm.controller import CellController, InvalidParams, Refused
+from cellctl.journal import Journal
+
+from .conftest import HOME, motion_job, until
+from .fake_arm import FakeArm
+
+
+def steps(ctl: CellController, job_id: int) -> list[tuple[str, str]]:
+    return [(s["kind"], s["outcome"]) for s in ctl.journal.job(job_id)["steps"]]
+
+
+async def test_every_state_declares_a_safe_exit(cell):
+    ctl = await cell()
+    assert ctl.chart is not None
+    for sid in ctl.chart.states_map:
+        assert sid in SAFE_EXITS, f"state {sid} has no SAFE_EXITS entry"
+        assert callable(getattr(ctl, f"safe_exit_{sid}", None)), f"controller lacks safe_exit_{sid}"
+
+
+async def test_motion_job_runs_to_the_end_and_is_journalled(cell):
+    ctl = await cell()
+    res = await ctl.command("start", {"job": motion_job(3)})
+    job_id = res["job_id"]
+    await until(lambda: ctl.state == "idle", 5.0, "job end")
+    rec = ctl.journal.job(job_id)
+    assert rec["status"] == "completed"
+    assert steps(ctl, job_id) == [("move", "done"), ("dwell", "done")] * 3
+    assert rec["last_finished_step"] == 5
+    last_target = rec["steps"][-2]["params"]["q"]
+    np.testing.assert_allclose(ctl.arm.state.q, last_target, atol=1e-9)
+    assert rec["steps"][0]["measured"]["joint_error_rad"] < 1e-6
+    moves = [t for t in ctl.journal.transitions() if t["job_id"] == job_id]
+    assert ("job", "idle") in {(t["source"], t["target"]) for t in moves}
+
+
+async def test_pause_holds_now_and_resume_redoes_the_interrupted_move(cell):
+    arm = FakeArm(HOME, speed=0.5)
+    ctl = await cell(arm=arm)
+    job_id = (await ctl.command("start", {"job": motion_job(1, delta=0.2)}))["job_id"]
+    await until(lambda: arm.moving, 2.0, "motion")
+    res = await ctl.command("pause", {})
+    assert res["state"] == "paused"
+    assert not arm.moving and arm.stops >= 1  # the safe exit of 'moving' ran before pause returned
+    q_held = arm.q.copy()
+    await asyncio.sleep(0.05)
+    np.testing.assert_array_equal(arm.q, q_held)
+    assert ctl.journal.job(job_id)["status"] == "paused"
+    await ctl.command("resume", {})
+    await until(lambda: ctl.state == "idle", 5.0, "job end")
+    assert steps(ctl, job_id) == [("move", "interrupted"), ("move", "done"), ("dwell", "done")]
+    assert ctl.journal.job(job_id)["status"] == "completed"
+
+
+async def test_stop_finishes_the_current_step_then_ends_stopped(cell):
+    arm = FakeArm(HOME, speed=1.0)
+    ctl = await cell(arm=arm)
+    job_id = (await ctl.command("start", {"job": motion_job(3, delta=0.1)}))["job_id"]
+    await until(lambda: arm.moving, 2.0, "motion")
+    res = await ctl.command("stop", {})
+    assert res["state"].startswith("job") and "note" in res
+    await until(lambda: ctl.state == "idle", 5.0, "stopped")
+    rec = ctl.journal.job(job_id)
+    assert rec["status"] == "stopped"
+    assert steps(ctl, job_id) == [("move", "done")]  # the move finished, nothing after it started
+    np.testing.assert_allclose(arm.q, rec["steps"][0]["params"]["q"], atol=1e-9)
+
+
+async def test_abort_stops_the_arm_now(cell):
+    arm = FakeArm(HOME, speed=0.5)
+    ctl = await cell(arm=arm)
+    job_id = (await ctl.command("start", {"job": motion_job(2, delta=0.3)}))["job_id"]
+    await until(lambda: arm.moving, 2.0, "motion")
+    await ctl.command("abort", {})
+    assert not arm.moving and arm.stops >= 1
+    await until(lambda: ctl.state == "idle", 3.0, "idle")
+    assert ctl.journal.job(job_id)["status"] == "aborted"
+    assert steps(ctl, job_id) == [("move", "aborted")]
+
+
+async def test_protective_stop_suspends_and_resume_waits_until_it_is_cleared(cell):
+    arm = FakeArm(HOME, speed=0.5)
+    ctl = await cell(arm=arm)
+    job_id = (await ctl.command("start", {"job": motion_job(1, delta=0.2)}))["job_id"]
+    await until(lambda: arm.moving, 2.0, "motion")
+    arm.protective_stop(True)
+    await until(lambda: ctl.state == "paused", 2.0, "paused by the protective stop")
+    assert "protective stop" in ctl.status()["reason"]
+    with pytest.raises(Refused) as exc:
+        await ctl.command("resume", {})
+    assert "protective stop" in exc.value.reason and exc.value.state == "paused"
+    await asyncio.sleep(0.1)
+    assert ctl.state == "paused" and arm.safety_status_bits  # the daemon never cleared it itself
+    arm.protective_stop(False)
+    await until(lambda: ctl.cause_cleared(), 2.0, "cause cleared")
+    await ctl.command("resume", {})
+    await until(lambda: ctl.state == "idle", 5.0, "job end")
+    assert ctl.journal.job(job_id)["status"] == "completed"
+
+
+async def test_device_fault_mid_job_runs_the_safe_exit_and_reset_waits_for_the_cause(cell):
+    arm = FakeArm(HOME, speed=0.5)
+    ctl = await cell(arm=arm)
+    job_id = (await ctl.command("start", {"job": motion_job(1, delta=0.3)}))["job_id"]
+    await until(lambda: arm.moving, 2.0, "motion")
+    arm.link_fault("RTDE: no state for 0.1 s")
+    await until(lambda: ctl.state == "fault", 2.0, "fault")
+    assert "no state" in ctl.status()["reason"]
+    assert not arm.moving
+    rec = ctl.journal.job(job_id)
+    assert rec["status"] == "failed" and rec["faults"]
+    assert steps(ctl, job_id) == [("move", "failed")]
+    with pytest.raises(Refused):
+        await ctl.command("reset", {})
+    arm.health.fault = None
+    await ctl.command("reset", {})
+    assert ctl.state == "idle"
+
+
+async def test_a_crash_in_a_callback_becomes_a_fault(cell, monkeypatch):
+    arm = FakeArm(HOME, speed=0.5)
+    ctl = await cell(arm=arm)
+
+    def broken(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(ctl.journal, "start_step", broken)
+    await ctl.command("start", {"job": motion_job(1)})
+    await until(lambda: ctl.state == "fault", 2.0, "fault")
+    assert "disk full" in ctl.status()["reason"]
+    assert not arm.moving
+
+
+async def test_missing_device_leaves_fault_with_reason_and_reset_reconnects(cell):
+    arm = FakeArm(HOME)
+    arm.connect_error = ArmFault("arm: connection refused by 127.0.0.2:30004")
+    ctl = await cell(arm=arm, wait_idle=False)
+    await until(lambda: ctl.state == "fault", 2.0, "fault")
+    assert "connection refused" in ctl.status()["reason"]
+    assert ctl.status()["allowed"] == ["reset"]
+    arm.connect_error = None
+    await ctl.command("reset", {})
+    await until(lambda: ctl.state == "idle", 2.0, "idle after reconnect")
+
+
+async def test_hanging_connect_times_out_into_fault(cell):
+    arm = FakeArm(HOME)
+    arm.connect_hangs = True
+    ctl = await cell(arm=arm, wait_idle=False, connect_timeout_s=0.2)
+    await until(lambda: ctl.state == "fault", 4.0, "fault")
+    assert "timed out" in ctl.status()["reason"]
+
+
+async def test_commands_refused_outside_their_states_say_what_is_allowed(cell):
+    ctl = await cell()
+    with pytest.raises(Refused) as exc:
+        await ctl.command("resume", {})
+    assert exc.value.state == "idle" and "start" in exc.value.allowed and "resume" not in exc.value.allowed
+
+
+async def test_bad_job_is_invalid_params_with_the_field(cell):
+    ctl = await cell()
+    job = motion_job(2)
+    job["waypoints"][1]["joints"][2] = 9.0
+    with pytest.raises(InvalidParams) as exc:
+        await ctl.command("start", {"job": job})
+    assert exc.value.field == "job.waypoints[1].joints[2]"
+    with pytest.raises(InvalidParams) as exc:
+        await ctl.command("start", {"job": {"name": "x", "waypoints": [{"joints": [0, 0]}]}})
+    assert "waypoints[0].joints" in exc.value.field
+    assert ctl.state == "idle"
+
+
+async def test_home_moves_to_home_and_abort_interrupts_it(cell):
+    q0 = list(HOME)
+    q0[0] = 0.5
+    arm = FakeArm(q0, speed=1.0)
+    ctl = await cell(arm=arm)
+    await ctl.command("home", {})
+    await until(lambda: ctl.state == "idle", 3.0, "homed")
+    np.testing.assert_allclose(arm.q, HOME, atol=1e-9)
+    arm.q = np.array(q0)
+    await ctl.command("home", {})
+    await until(lambda: arm.moving, 2.0, "homing motion")
+    await ctl.command("abort", {})
+    assert not arm.moving
+    await until(lambda: ctl.state == "idle", 3.0, "idle")
+
+
+async def test_restart_after_a_crash_marks_the_job_interrupted_and_does_not_move(tmp_path, cell):
+    j = Journal(tmp_path / "crash.sqlite")
+    job_id = j.create_job("left running", "motion", {"name": "left running"}, 4)
+    s0 = j.start_step(job_id, 0, "move", {"waypoint": 0})
+    j.finish_step(s0, "done", {})
+    j.start_step(job_id, 1, "dwell", {"waypoint": 0})
+    arm = FakeArm(HOME)
+    ctl = await cell(arm=arm, journal=j)
+    rec = j.job(job_id)
+    assert rec["status"] == "interrupted" and rec["last_finished_step"] == 0
+    assert [s["outcome"] for s in rec["steps"]] == ["done", "interrupted"]
+    assert ctl.status()["recovered"][0]["job_id"] == job_id
+    assert ctl.state == "idle" and "servo_to" not in arm.calls and "move_joints" not in arm.calls
+
+
+def test_the_chart_can_be_drawn():
+    from statemachine.contrib.diagram import MermaidGraphMachine
+
+    text = MermaidGraphMachine(CellChart)()
+    assert "state \"Job\" as job {" in text and "paused --> job : Resume [cause_cleared]" in text
