@@ -78,7 +78,7 @@ class Scene:
     lighting: Lighting = field(default_factory=Lighting)
     background_distance: float = 0.10  # table plane behind the plate's back surface (m)
     background_albedo: float = 0.35
-    background_texture: float = 0.45  # contrast of the table's wood-like texture
+    background_texture: float = 0.30  # contrast of the table's wood-like texture
     background_texture_scale: float = 0.004  # m
     texture_seed: int = 1
 

@@ -1,0 +1,289 @@
+"""A DV network stream server in pure Python: what ``dv.io.NetworkReader`` connects to.
+
+On connect each client gets the IOHE header, then EVTS packets (stream id 0) every ``packet_interval_s``
+carrying the events whose camera time has come.  Events come from a :class:`EventSource`:
+
+* :class:`RecordingSource` — a pre-computed event array (simulated offline or synthetic) replayed in
+  real time, aligned so that camera time ``t0_us`` is sent at the server's start;
+* :class:`LiveSimulatorSource` — an :class:`~fakes.davis.simulator.EventSimulator` advanced to "now"
+  (its real-time factor limits how fast the camera may move; see ``bench/camera.py``).
+
+Test hooks (thread-safe, effective at the next packet): :meth:`DvStreamServer.freeze` (stop sending,
+keep the connection), :meth:`drop_connections`, ``send_header=False`` (accept and never send the
+header: the reader's constructor hangs), :meth:`flood` (synthetic events at a given rate, e.g. 12 M/s),
+:meth:`send_garbage`, :meth:`send_out_of_order` and :meth:`send_out_of_range`.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .simulator import EVENT_DTYPE, EventSimulator
+from .wire import StreamInfo, event_packet, header_bytes
+
+__all__ = ["EventSource", "RecordingSource", "LiveSimulatorSource", "DvStreamServer", "ServerStats",
+           "synthetic_events"]
+
+MAX_PACKET_EVENTS = 10_000
+
+
+class EventSource(Protocol):
+    def events_until(self, elapsed_s: float) -> NDArray:
+        """Events whose time (relative to the stream start) is before ``elapsed_s``, each once."""
+
+
+class RecordingSource:
+    """Replays ``events`` so that ``t0_us`` (default: the first timestamp) goes out at elapsed 0."""
+
+    def __init__(self, events: NDArray, t0_us: int | None = None, loop: bool = False) -> None:
+        self.events = events
+        self.ts = events["timestamp"]
+        self.t0_us = int(self.ts[0]) if t0_us is None and len(events) else int(t0_us or 0)
+        self._pos = 0
+
+    def events_until(self, elapsed_s: float) -> NDArray:
+        end = int(np.searchsorted(self.ts, self.t0_us + int(elapsed_s * 1e6), side="left"))
+        out = self.events[self._pos:end]
+        self._pos = max(end, self._pos)
+        return out
+
+    @property
+    def finished(self) -> bool:
+        return self._pos >= len(self.events)
+
+
+class LiveSimulatorSource:
+    """Advances a simulator to the elapsed wall time (``speed`` x real time)."""
+
+    def __init__(self, sim: EventSimulator, speed: float = 1.0) -> None:
+        self.sim = sim
+        self.speed = speed
+
+    def events_until(self, elapsed_s: float) -> NDArray:
+        return self.sim.advance(elapsed_s * self.speed)
+
+
+def synthetic_events(rate_hz: float, duration_s: float, t0_us: int = 0, resolution: tuple[int, int] = (346, 260),
+                     seed: int = 0) -> NDArray:
+    """Uniform random events at ``rate_hz`` (sorted timestamps), for throughput tests and floods."""
+    rng = np.random.default_rng(seed)
+    n = int(rate_hz * duration_s)
+    ev = np.zeros(n, dtype=EVENT_DTYPE)
+    ev["timestamp"] = t0_us + np.sort(rng.integers(0, max(int(duration_s * 1e6), 1), n))
+    ev["x"] = rng.integers(0, resolution[0], n)
+    ev["y"] = rng.integers(0, resolution[1], n)
+    ev["polarity"] = rng.integers(0, 2, n)
+    return ev
+
+
+@dataclass
+class ServerStats:
+    clients_accepted: int = 0
+    events_sent: int = 0
+    packets_sent: int = 0
+    bytes_sent: int = 0
+    send_errors: int = 0
+    max_lag_s: float = 0.0  # how far the sender fell behind its packet schedule
+    per_client_events: list[int] = field(default_factory=list)
+
+
+class _Client:
+    def __init__(self, sock: socket.socket, header: bytes | None) -> None:
+        self.sock = sock
+        self.alive = True
+        self.events = 0
+        if header is not None:
+            sock.sendall(header)
+
+
+class DvStreamServer:
+    """TCP server of one DV event stream; ``start()`` / ``stop()`` (or a ``with`` block)."""
+
+    def __init__(self, source: EventSource | None = None, host: str = "127.0.0.1", port: int = 0,
+                 camera_name: str = "DAVIS346_00000499", resolution: tuple[int, int] = (346, 260),
+                 packet_interval_s: float = 0.001, send_header: bool = True, wait_for_client: bool = True) -> None:
+        self.source = source
+        self.resolution = resolution
+        self.camera_name = camera_name
+        self.packet_interval_s = packet_interval_s
+        self.send_header = send_header
+        self.wait_for_client = wait_for_client
+        self.header = header_bytes([StreamInfo(0, "events", "EVTS", resolution, camera_name)])
+        self._listen = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._listen.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._listen.bind((host, port))
+        self._listen.listen(8)
+        self.host, self.port = self._listen.getsockname()[:2]
+        self.stats = ServerStats()
+        self._clients: list[_Client] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._frozen = threading.Event()
+        self._inject: list[bytes] = []
+        self._flood: tuple[float, float, int] | None = None  # rate, until (monotonic), seed
+        self._threads: list[threading.Thread] = []
+        self.start_monotonic: float | None = None  # host time of elapsed 0 (first client, or start)
+        self.first_client = threading.Event()
+
+    # ---- lifecycle
+    def start(self) -> "DvStreamServer":
+        for target in (self._accept_loop, self._send_loop):
+            th = threading.Thread(target=target, daemon=True, name=f"davis-server-{target.__name__}")
+            th.start()
+            self._threads.append(th)
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        try:
+            self._listen.close()
+        except OSError:
+            pass
+        self.drop_connections()
+        for th in self._threads:
+            th.join(timeout=2.0)
+
+    def __enter__(self) -> "DvStreamServer":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # ---- hooks
+    def freeze(self, frozen: bool = True) -> None:
+        """Stop (or resume) sending while keeping every connection open (a hung camera)."""
+        if frozen:
+            self._frozen.set()
+        else:
+            self._frozen.clear()
+
+    def drop_connections(self) -> None:
+        with self._lock:
+            clients, self._clients = self._clients, []
+        for c in clients:
+            self._close(c)
+
+    def flood(self, rate_hz: float = 12e6, duration_s: float = 1.0, seed: int = 7) -> None:
+        """Send synthetic events at ``rate_hz`` for ``duration_s`` (on top of the source)."""
+        self._flood = (rate_hz, time.monotonic() + duration_s, seed)
+
+    def send_garbage(self, n_bytes: int = 4096, seed: int = 3) -> None:
+        self._inject.append(np.random.default_rng(seed).integers(0, 256, n_bytes, dtype=np.uint8).tobytes())
+
+    def send_out_of_order(self, n: int = 100, t_us: int | None = None) -> None:
+        """A packet whose timestamps go backwards (from ``t_us``, default: 1 s before the stream start)."""
+        ev = np.zeros(n, dtype=EVENT_DTYPE)
+        base = t_us if t_us is not None else self._last_ts - 1_000_000
+        ev["timestamp"] = base - np.arange(n)
+        ev["x"] = np.arange(n) % self.resolution[0]
+        ev["y"] = 1
+        self._inject.append(event_packet(ev))
+
+    def send_out_of_range(self, n: int = 100) -> None:
+        """A packet of events at x = width .. (outside the sensor), timestamps after the last sent."""
+        ev = np.zeros(n, dtype=EVENT_DTYPE)
+        ev["timestamp"] = self._last_ts
+        ev["x"] = self.resolution[0] + np.arange(n) % 50
+        ev["y"] = self.resolution[1] + 3
+        self._inject.append(event_packet(ev))
+
+    @property
+    def client_count(self) -> int:
+        with self._lock:
+            return len(self._clients)
+
+    # ---- internals
+    _last_ts = 0
+
+    def _close(self, c: _Client) -> None:
+        c.alive = False
+        try:
+            c.sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        c.sock.close()
+
+    def _accept_loop(self) -> None:
+        self._listen.settimeout(0.1)
+        while not self._stop.is_set():
+            try:
+                sock, _ = self._listen.accept()
+            except (TimeoutError, socket.timeout):
+                continue
+            except OSError:
+                return
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            try:
+                c = _Client(sock, self.header if self.send_header else None)
+            except OSError:
+                sock.close()
+                continue
+            with self._lock:
+                self._clients.append(c)
+                self.stats.clients_accepted += 1
+            self.first_client.set()
+
+    def _broadcast(self, data: bytes, n_events: int) -> None:
+        with self._lock:
+            clients = list(self._clients)
+        for c in clients:
+            try:
+                c.sock.sendall(data)
+                c.events += n_events
+            except OSError:
+                self.stats.send_errors += 1
+                with self._lock:
+                    if c in self._clients:
+                        self._clients.remove(c)
+                self._close(c)
+        if clients:
+            self.stats.packets_sent += 1
+            self.stats.events_sent += n_events
+            self.stats.bytes_sent += len(data)
+
+    def _send_loop(self) -> None:
+        if self.wait_for_client:
+            while not self._stop.is_set() and not self.first_client.wait(0.05):
+                pass
+        start = time.monotonic()
+        self.start_monotonic = start
+        k = 0
+        while not self._stop.is_set():
+            k += 1
+            due = start + k * self.packet_interval_s
+            now = time.monotonic()
+            if due > now:
+                time.sleep(due - now)
+            now = time.monotonic()
+            self.stats.max_lag_s = max(self.stats.max_lag_s, now - due)
+            if self._frozen.is_set():
+                continue
+            while self._inject:
+                self._broadcast(self._inject.pop(0), 0)
+            parts = []
+            if self.source is not None:
+                parts.append(self.source.events_until(now - start))
+            if self._flood is not None:
+                rate, until, seed = self._flood
+                if now >= until:
+                    self._flood = None
+                else:
+                    n = int(rate * self.packet_interval_s)
+                    fl = synthetic_events(rate, self.packet_interval_s, self._last_ts, self.resolution, seed + k)
+                    parts.append(fl[:n])
+            ev = parts[0] if len(parts) == 1 else (np.sort(np.concatenate(parts), order="timestamp")
+                                                   if parts else np.zeros(0, EVENT_DTYPE))
+            if len(ev) == 0:
+                continue
+            self._last_ts = int(ev["timestamp"][-1])
+            data = b"".join(event_packet(ev[i:i + MAX_PACKET_EVENTS]) for i in range(0, len(ev), MAX_PACKET_EVENTS))
+            self._broadcast(data, len(ev))
+        with self._lock:
+            self.stats.per_client_events = [c.events for c in self._clients]
