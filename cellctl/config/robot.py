@@ -72,6 +72,16 @@ class RobotConfig(Strict):
     state_timeout_s: PositiveFloat = 0.1  # watchdog: no state for this long is a fault
     state_latency_s: Annotated[float, Field(ge=0, le=0.1)] = 0.002  # receive time minus this = state time
     home_q: Six = Field(default_factory=lambda: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0])
+    # the servo stream (cellctl.control.servo) and the arm worker (cellctl.drivers.ur_worker)
+    servo_lookahead_s: Annotated[float, Field(ge=0.03, le=0.2)] = 0.05  # servoJ lookahead_time
+    servo_gain: Annotated[float, Field(ge=100, le=2000)] = 500.0  # servoJ gain
+    servo_limit_scale: Annotated[float, Field(gt=0, le=1)] = 1.0  # fraction of the profile's vel/acc/jerk limits
+    servo_arrival_tolerance_rad: PositiveFloat = 1e-3  # servo_to returns when every joint is this close
+    velocity_target_timeout_s: PositiveFloat = 0.25  # servo_velocity stops itself without a fresh target
+    controller_watchdog_hz: Annotated[float, Field(ge=0)] = 5.0  # ur_rtde setWatchdog; 0 disables
+    reconnect: bool = True  # restart the link after a watchdog fault or a dropped connection
+    reconnect_backoff_s: Annotated[list[float], Field(min_length=1)] = Field(
+        default_factory=lambda: [0.5, 1.0, 2.0, 5.0])  # waits between attempts (the last one repeats)
 
     _spec: RobotProfile | None = PrivateAttr(default=None)
 

@@ -10,9 +10,9 @@ from typing import AsyncIterator, Literal, Protocol, runtime_checkable
 
 import numpy as np
 
-from .base import CommandRefused, DeviceFault, DeviceHealth
+from .base import CommandRefused, DeviceError, DeviceFault, DeviceHealth
 
-__all__ = ["ArmState", "Arm", "ProtectiveStop", "ArmFault"]
+__all__ = ["ArmState", "Arm", "ProtectiveStop", "ArmFault", "MotionCancelled", "UrArm"]
 
 
 class ArmFault(DeviceFault):
@@ -21,6 +21,10 @@ class ArmFault(DeviceFault):
 
 class ProtectiveStop(CommandRefused):
     """Commands are refused while the controller is in a protective or emergency stop."""
+
+
+class MotionCancelled(DeviceError):
+    """The motion was superseded by another motion command or ended by ``stop()`` before it arrived."""
 
 
 @dataclass(frozen=True)
@@ -32,7 +36,7 @@ class ArmState:
     B_T_E: np.ndarray  # flange pose (4, 4), from actual_TCP_pose with the TCP offset at zero
     tcp_force: np.ndarray  # actual_TCP_force [Fx, Fy, Fz, Tx, Ty, Tz] in base axes, N and N·m
     robot_mode: int  # RTDE robot_mode (7 = RUNNING)
-    safety_mode: int  # RTDE safety_mode (1 NORMAL, 3 PROTECTIVE_STOP, 7 SYSTEM_EMERGENCY_STOP, 6 ROBOT_EMERGENCY_STOP …)
+    safety_mode: int  # RTDE safety_mode (1 NORMAL, 3 PROTECTIVE_STOP, 6 SYSTEM_EMERGENCY_STOP, 7 ROBOT_EMERGENCY_STOP …)
     safety_status_bits: int
     program_running: bool  # the control script is PLAYING
     controller_time: float  # RTDE timestamp, s since controller start (the controller's own clock)
@@ -44,7 +48,8 @@ class ArmState:
 
     @property
     def emergency_stop(self) -> bool:
-        return bool(self.safety_status_bits & ((1 << 7) | (1 << 8)))
+        # RTDE safety_status_bits: 5 system emergency stopped, 6 robot emergency stopped, 7 emergency stopped
+        return bool(self.safety_status_bits & ((1 << 5) | (1 << 6) | (1 << 7)))
 
 
 @runtime_checkable
@@ -86,3 +91,11 @@ class Arm(Protocol):
     async def move_until_contact(self, twist: np.ndarray, force_n: float) -> ArmState: ...
 
     async def zero_force_sensor(self) -> None: ...
+
+
+def __getattr__(name: str):
+    """``from cellctl.drivers.arm import UrArm`` — the ur_rtde implementation lives in :mod:`.ur_arm`."""
+    if name == "UrArm":
+        from .ur_arm import UrArm
+        return UrArm
+    raise AttributeError(name)

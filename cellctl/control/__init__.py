@@ -1,0 +1,1 @@
+"""Control laws and trajectory streaming (servo; PBVS/IBVS live beside it)."""

@@ -1,0 +1,529 @@
+"""The arm worker: a process that owns ``ur_rtde`` and runs the servo loop at the controller's rate.
+
+``ur_rtde``'s constructors hold the GIL while they wait for the controller, and the servo stream must not
+be starved by the daemon or perception, so everything that touches ``ur_rtde`` lives here, in its own
+process (:class:`cellctl.drivers.ur_arm.UrArm` spawns it).
+
+Loop (one thread): wait for the next RTDE state (polled every 0.5 ms), send it to the parent, take new
+commands, step the active job (a generator stepped once per state: servo stream, move monitor, contact
+watch).  Calls that block inside ``ur_rtde`` (script upload, dashboard, zeroing the sensor) run on a
+helper thread while the loop keeps publishing states; ``ur_rtde`` releases the GIL inside them.
+
+Pipes: ``cmd`` (duplex) carries ``(id, name, kwargs)`` requests and ``(id, "ok", result)`` /
+``(id, "error", kind, message)`` replies; ``state`` carries packed states (:data:`STATE`).
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import struct
+import threading
+import time
+import traceback
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any, Callable, Generator
+
+import numpy as np
+
+__all__ = ["STATE", "worker_main", "WorkerSettings"]
+
+# controller_time, host_time, q, qd, tcp_pose, tcp_force, robot_mode, safety_mode, safety_bits, runtime_state,
+# program_running, servo period p (last cycle, s)
+STATE = struct.Struct("<dd6d6d6d6diiII?d")
+PROTECTIVE_BITS = 1 << 2
+EMERGENCY_BITS = (1 << 5) | (1 << 6) | (1 << 7)
+
+
+class WorkerError(Exception):
+    kind = "fault"
+
+
+class Refused(WorkerError):
+    kind = "refused"
+
+
+class Stopped(WorkerError):
+    kind = "protective_stop"
+
+
+class Superseded(WorkerError):
+    kind = "superseded"
+
+
+class WorkerSettings(dict):
+    """Plain-dict settings (picklable across spawn): host, rate_hz, limits, servo_* …"""
+
+
+Job = Generator[None, None, Any]
+
+
+class ArmWorker:
+    def __init__(self, settings: dict, cmd_conn, state_conn):
+        import rtde_control
+        import rtde_receive
+
+        from cellctl.control.servo import JointServo, ServoLimits
+
+        self.s = settings
+        self.cmd = cmd_conn
+        self.state_conn = state_conn
+        self.host = settings["host"]
+        self.rate = float(settings["rate_hz"])
+        self.dt = 1.0 / self.rate
+        self.r = rtde_receive.RTDEReceiveInterface(self.host, self.rate)
+        self.c = rtde_control.RTDEControlInterface(self.host, self.rate)
+        lim = settings["limits"]
+        self.limits = ServoLimits(*(np.array(lim[k]) for k in ("position_min", "position_max", "velocity",
+                                                               "acceleration", "jerk")))
+        self.servo = JointServo(self.limits, self.dt)
+        self.inbox: queue.Queue = queue.Queue()
+        self.executor = ThreadPoolExecutor(1, thread_name_prefix="ur-blocking")
+        self.blocking: Future | None = None
+        self.motion: tuple[int, str, Job] | None = None  # (request id, name, job)
+        self.others: list[tuple[int, str, Job]] = []
+        self.state: dict[str, Any] = {}
+        self.last_ts = -1.0
+        self.last_cycle = time.monotonic()
+        self.servo_request: int | None = None
+        self.velocity_deadline = 0.0
+        self.exiting = False
+        self.send_lock = threading.Lock()
+
+    # -- plumbing ---------------------------------------------------------------------------------------------
+    def reply(self, rid: int, ok: bool, payload: Any = None, kind: str = "fault") -> None:
+        if rid < 0:
+            return
+        with self.send_lock:
+            try:
+                self.cmd.send((rid, "ok", payload) if ok else (rid, "error", kind, str(payload)))
+            except (OSError, EOFError, BrokenPipeError):
+                self.exiting = True
+
+    def reader(self) -> None:
+        while True:
+            try:
+                msg = self.cmd.recv()
+            except (EOFError, OSError):
+                self.exiting = True  # the parent is gone: stop the arm and exit
+                return
+            self.inbox.put(msg)
+
+    def read_state(self) -> bool:
+        r = self.r
+        ts = r.getTimestamp()
+        if ts == self.last_ts:
+            return False
+        self.last_ts = ts
+        now = time.monotonic()
+        st = self.state
+        st["controller_time"] = ts
+        st["host_time"] = now
+        st["q"] = np.array(r.getActualQ())
+        st["qd"] = np.array(r.getActualQd())
+        st["pose"] = r.getActualTCPPose()
+        st["force"] = np.array(r.getActualTCPForce())
+        st["robot_mode"] = r.getRobotMode()
+        st["safety_mode"] = r.getSafetyMode()
+        st["safety_bits"] = r.getSafetyStatusBits()
+        st["runtime_state"] = r.getRuntimeState()
+        st["program_running"] = st["runtime_state"] == 2
+        period = now - self.last_cycle
+        self.last_cycle = now
+        try:
+            self.state_conn.send_bytes(STATE.pack(ts, now, *st["q"], *st["qd"], *st["pose"], *st["force"],
+                                                  st["robot_mode"], st["safety_mode"], st["safety_bits"],
+                                                  st["runtime_state"], st["program_running"], period))
+        except (OSError, BrokenPipeError):
+            self.exiting = True
+        return True
+
+    def stopped_reason(self) -> str | None:
+        bits = self.state.get("safety_bits", 0)
+        if bits & EMERGENCY_BITS:
+            return f"emergency stop on the controller at {self.host} (safety mode {self.state['safety_mode']})"
+        if bits & PROTECTIVE_BITS:
+            return f"protective stop on the controller at {self.host}"
+        return None
+
+    def run_blocking(self, fn: Callable[[], Any]) -> Job:
+        """Run a blocking ``ur_rtde`` call on the helper thread; yields until it returns."""
+        while self.blocking is not None:
+            yield
+        fut = self.executor.submit(fn)
+        self.blocking = fut
+        try:
+            while not fut.done():
+                yield
+        finally:
+            self.blocking = None
+        return fut.result()
+
+    def ensure_program(self) -> Job:
+        """Make sure the control script runs (after a protective stop was unlocked, or a watchdog stop)."""
+        reason = self.stopped_reason()
+        if reason:
+            raise Stopped(f"{reason}: commands are refused until it is cleared")
+        if self.state.get("program_running"):
+            return
+        ok = yield from self.run_blocking(self.c.reuploadScript)
+        deadline = time.monotonic() + 5.0
+        while not self.state.get("program_running"):
+            if time.monotonic() > deadline:
+                raise WorkerError(f"the control script does not run on {self.host} after re-upload "
+                                  f"(reuploadScript returned {ok})")
+            yield
+        yield from self.setup_watchdog()
+
+    def setup_watchdog(self) -> Job:
+        hz = float(self.s.get("controller_watchdog_hz", 0.0))
+        if hz > 0:
+            yield from self.run_blocking(lambda: self.c.setWatchdog(hz))
+
+    # -- jobs -------------------------------------------------------------------------------------------------
+    def wait_async(self, started: Callable[[], bool], what: str, target_q: np.ndarray | None,
+                   target_pose: np.ndarray | None, budget: float) -> Job:
+        yield from self.free()
+        before = self.c.getAsyncOperationProgressEx()
+        op0 = before.operationId()
+        if not started():
+            raise self.failure(what)
+        deadline = time.monotonic() + budget
+        seen = False
+        while True:
+            yield
+            reason = self.stopped_reason()
+            if reason:
+                raise Stopped(f"{what} interrupted: {reason}")
+            if not self.state.get("program_running"):
+                raise WorkerError(f"{what}: the control script stopped on {self.host}")
+            st = self.c.getAsyncOperationProgressEx()
+            if st.isAsyncOperationRunning() or st.operationId() != op0:
+                seen = True
+            if seen and not st.isAsyncOperationRunning():
+                break
+            if time.monotonic() > deadline:
+                raise WorkerError(f"{what} did not finish within {budget:.1f} s")
+        q = self.state["q"]
+        return {"q": q.tolist()}
+
+    def failure(self, what: str) -> WorkerError:
+        reason = self.stopped_reason()
+        if reason:
+            return Stopped(f"{what} refused: {reason}")
+        if not self.state.get("program_running"):
+            return WorkerError(f"{what} refused: the control script is not running on {self.host}")
+        return WorkerError(f"{what} was not accepted by the controller at {self.host}")
+
+    def job_move_joints(self, q, speed, acceleration) -> Job:
+        yield from self.ensure_program()
+        q = self.limits.check(q, "move_joints target")
+        dist = float(np.max(np.abs(q - self.state["q"])))
+        budget = 3.0 + 2.0 * (dist / max(speed, 1e-3) + speed / max(acceleration, 1e-3))
+        return (yield from self.wait_async(lambda: self.c.moveJ(q.tolist(), speed, acceleration, True),
+                                           "move_joints", q, None, budget))
+
+    def job_move_linear(self, pose, speed, acceleration) -> Job:
+        yield from self.ensure_program()
+        dist = float(np.linalg.norm(np.asarray(pose[:3]) - np.asarray(self.state["pose"][:3])))
+        budget = 3.0 + 2.0 * (dist / max(speed, 1e-3) + speed / max(acceleration, 1e-3)) + 5.0
+        return (yield from self.wait_async(lambda: self.c.moveL(list(pose), speed, acceleration, True),
+                                           "move_linear", None, np.asarray(pose), budget))
+
+    def servo_cycle(self) -> None:
+        sample = self.servo.step()
+        self.c.servoJ(sample.q.tolist(), 0.0, 0.0, self.dt, self.s["servo_lookahead_s"], self.s["servo_gain"])
+        self._last_sample = sample
+
+    def job_servo(self) -> Job:
+        """The servo stream: runs while a servo target (position, velocity, stop) is active."""
+        yield from self.ensure_program()
+        tol = float(self.s.get("servo_arrival_tolerance", 1e-3))
+        while True:
+            reason = self.stopped_reason()
+            if reason:
+                self.servo.reset(self.state["q"])
+                raise Stopped(f"servo stream interrupted: {reason}")
+            if self.servo.mode == "velocity" and time.monotonic() > self.velocity_deadline:
+                self.servo.stop()  # no fresh velocity target: the stream stops itself (stalled caller)
+            if self.blocking is not None:
+                yield
+                continue
+            self.servo_cycle()
+            sample = self._last_sample
+            if sample.finished:
+                err = float(np.max(np.abs(self.state["q"] - sample.q)))
+                if self.servo.mode == "stopping" or err < tol:
+                    yield from self.run_blocking(lambda: self.c.servoStop(4.0))
+                    mode = self.servo.mode
+                    self.servo.reset(self.state["q"])
+                    return {"q": self.state["q"].tolist(), "mode": mode}
+            yield
+
+    def job_speed_linear(self, twist, frame, acceleration) -> Job:
+        yield from self.ensure_program()
+        v = np.asarray(twist, dtype=float)
+        yield from self.free()
+        if frame == "tool":
+            from scipy.spatial.transform import Rotation
+            R = Rotation.from_rotvec(self.state["pose"][3:]).as_matrix()
+            v = np.concatenate([R @ v[:3], R @ v[3:]])
+        if not self.c.speedL(v.tolist(), acceleration, 0.0):
+            raise self.failure("speed_linear")
+        return {"twist_base": v.tolist()}
+
+    def free(self) -> Job:
+        """Yield until no blocking call is in flight (ur_rtde's control interface is used by one thread at a time)."""
+        while self.blocking is not None:
+            yield
+
+    def job_stop(self, deceleration) -> Job:
+        kind = self.motion[1] if self.motion else None
+        if kind == "servo":
+            if self.servo_request is not None:
+                self.reply(self.servo_request, False, "servo_to stopped by stop()", Superseded.kind)
+                self.servo_request = None
+            self.servo.stop(deceleration)
+            while self.motion is not None and self.motion[1] == "servo":
+                yield
+            return {"q": self.state["q"].tolist()}
+        self.cancel_motion("stop requested")
+        if not self.state.get("program_running"):
+            return {"q": self.state["q"].tolist()}
+        yield from self.free()
+        if kind in ("speed_linear", "move_until_contact"):
+            self.c.speedL([0.0] * 6, max(deceleration * 0.5, 0.05), 0.0)
+        else:
+            self.c.stopJ(deceleration, True)
+        deadline = time.monotonic() + 2.0 + 10.0 / max(deceleration, 0.05)
+        while float(np.max(np.abs(self.state["qd"]))) > 1e-3:
+            if self.stopped_reason() or time.monotonic() > deadline:
+                break
+            yield
+        if kind in ("speed_linear", "move_until_contact"):
+            yield from self.run_blocking(lambda: self.c.speedStop(max(deceleration, 0.05)))
+        return {"q": self.state["q"].tolist()}
+
+    def job_move_until_contact(self, twist, force_n, acceleration, timeout_s) -> Job:
+        yield from self.ensure_program()
+        v = np.asarray(twist, dtype=float)
+        speed = float(np.linalg.norm(v[:3]))
+        if speed <= 0:
+            raise Refused("move_until_contact needs a non-zero linear velocity")
+        direction = v[:3] / speed
+        yield from self.free()
+        if not self.c.speedL(v.tolist(), acceleration, 0.0):
+            raise self.failure("move_until_contact")
+        deadline = time.monotonic() + timeout_s
+        while True:
+            yield
+            reason = self.stopped_reason()
+            if reason:
+                raise Stopped(f"move_until_contact interrupted: {reason}")
+            push = -float(self.state["force"][:3] @ direction)  # reaction along the motion
+            if push >= force_n:
+                contact = self.packed_state()
+                self.c.speedL([0.0] * 6, 10.0, 0.0)
+                while float(np.max(np.abs(self.state["qd"]))) > 1e-3:
+                    yield
+                yield from self.run_blocking(lambda: self.c.speedStop(10.0))
+                return {"contact_state": contact, "force_along": push}
+            if time.monotonic() > deadline:
+                self.c.speedL([0.0] * 6, 1.0, 0.0)
+                while float(np.max(np.abs(self.state["qd"]))) > 1e-3:
+                    yield
+                yield from self.run_blocking(lambda: self.c.speedStop(1.0))
+                raise WorkerError(f"move_until_contact: no contact force of {force_n:g} N within {timeout_s:g} s")
+
+    def packed_state(self) -> bytes:
+        st = self.state
+        return STATE.pack(st["controller_time"], st["host_time"], *st["q"], *st["qd"], *st["pose"], *st["force"],
+                          st["robot_mode"], st["safety_mode"], st["safety_bits"], st["runtime_state"],
+                          st["program_running"], 0.0)
+
+    def job_zero_force_sensor(self) -> Job:
+        yield from self.ensure_program()
+        ok = yield from self.run_blocking(self.c.zeroFtSensor)
+        if not ok:
+            raise self.failure("zero_force_sensor")
+
+    def job_unlock_protective_stop(self) -> Job:
+        def unlock() -> str:
+            import dashboard_client
+            db = dashboard_client.DashboardClient(self.host)
+            db.connect(2000)
+            try:
+                db.unlockProtectiveStop()
+                return "Protective stop releasing"
+            finally:
+                db.disconnect()
+        try:
+            msg = yield from self.run_blocking(unlock)
+        except Exception as exc:  # ur_rtde raises when the controller refuses (e.g. before 5 s)
+            raise Refused(f"unlock protective stop refused by the controller at {self.host}: {exc}") from None
+        deadline = time.monotonic() + 2.0
+        while self.state.get("safety_bits", 0) & PROTECTIVE_BITS:
+            if time.monotonic() > deadline:
+                raise WorkerError("the controller accepted the unlock but still reports a protective stop")
+            yield
+        yield from self.ensure_program()
+        return msg
+
+    def job_trigger_protective_stop(self) -> Job:
+        ok = yield from self.run_blocking(self.c.triggerProtectiveStop)
+        return bool(ok)
+
+    # -- dispatch ---------------------------------------------------------------------------------------------
+    def cancel_motion(self, why: str) -> None:
+        if self.motion is not None:
+            rid, name, job = self.motion
+            self.motion = None
+            job.close()
+            self.reply(rid, False, f"{name} cancelled: {why}", Superseded.kind)
+
+    def handle(self, rid: int, name: str, kw: dict) -> None:
+        if name == "servo_to" or name == "servo_velocity":
+            try:
+                if name == "servo_to":
+                    self.limits.check(kw["q"], "servo_to target")
+            except ValueError as exc:
+                self.reply(rid, False, exc, "value")
+                return
+            if self.motion is None or self.motion[1] != "servo":
+                self.cancel_motion(f"superseded by {name}")
+                q = self.state["q"]
+                self.servo.reset(q)
+                self.motion = (-1, "servo", self.job_servo())
+            if name == "servo_to":
+                self.servo.set_position_target(kw["q"], kw.get("velocity_scale", 1.0))
+                if self.servo_request is not None:
+                    self.reply(self.servo_request, True, {"superseded": True})
+                self.servo_request = rid
+            else:
+                self.servo.set_velocity_target(kw["qd"])
+                self.velocity_deadline = time.monotonic() + float(self.s.get("velocity_target_timeout_s", 0.25))
+                if self.servo_request is not None:
+                    self.reply(self.servo_request, True, {"superseded": True})
+                    self.servo_request = None
+                self.reply(rid, True, None)
+            return
+        if name == "stop":
+            self.others.append((rid, name, self.job_stop(**kw)))
+            return
+        factory = getattr(self, f"job_{name}", None)
+        if factory is None:
+            self.reply(rid, False, f"unknown arm worker command {name!r}", "value")
+            return
+        try:
+            job = factory(**kw)
+        except TypeError as exc:
+            self.reply(rid, False, f"{name}: {exc}", "value")
+            return
+        if name in ("move_joints", "move_linear", "speed_linear", "move_until_contact"):
+            self.cancel_motion(f"superseded by {name}")
+            if self.servo_request is not None:
+                self.reply(self.servo_request, False, f"servo_to superseded by {name}", Superseded.kind)
+                self.servo_request = None
+            if name == "speed_linear":
+                self.others.append((rid, name, job))
+                self.motion = (-1, "speed_linear", _idle())
+            else:
+                self.motion = (rid, name, job)
+        else:
+            self.others.append((rid, name, job))
+
+    def step_job(self, rid: int, name: str, job: Job) -> bool:
+        """Advance a job one cycle; True when it has finished (its reply sent)."""
+        try:
+            next(job)
+            return False
+        except StopIteration as done:
+            if name == "servo" and self.servo_request is not None:
+                self.reply(self.servo_request, True, done.value)
+                self.servo_request = None
+            self.reply(rid, True, done.value)
+        except WorkerError as exc:
+            if name == "servo" and self.servo_request is not None:
+                self.reply(self.servo_request, False, exc, exc.kind)
+                self.servo_request = None
+            self.reply(rid, False, exc, exc.kind)
+        except ValueError as exc:
+            self.reply(rid, False, exc, "value")
+            if name == "servo":
+                self.servo.reset(self.state["q"])
+                if self.servo_request is not None:
+                    self.reply(self.servo_request, False, exc, "value")
+                    self.servo_request = None
+        except Exception as exc:  # anything unexpected is reported, never swallowed
+            self.reply(rid, False, f"{name}: {type(exc).__name__}: {exc}\n{traceback.format_exc(limit=3)}")
+        return True
+
+    def run(self) -> None:
+        threading.Thread(target=self.reader, daemon=True, name="ur-cmd-reader").start()
+        self.others.append((-1, "setup_watchdog", self.setup_watchdog()))
+        stale_since = time.monotonic()
+        while not self.exiting:
+            if not self.read_state():
+                if time.monotonic() - stale_since > 3.0 and not self.r.isConnected():
+                    return  # the receive link is gone: exit, the parent reconnects
+                time.sleep(0.0005)
+                continue
+            stale_since = time.monotonic()
+            while True:
+                try:
+                    rid, name, kw = self.inbox.get_nowait()
+                except queue.Empty:
+                    break
+                self.handle(rid, name, kw)
+            if self.motion is not None:
+                rid, name, job = self.motion
+                if self.step_job(rid, name, job) and self.motion is not None and self.motion[2] is job:
+                    self.motion = None
+            if self.others:
+                current = list(self.others)
+                finished = [item for item in current if self.step_job(*item)]
+                self.others = [o for o in self.others if o not in finished]
+            busy = self.motion is not None and self.motion[1] == "servo"
+            if not busy and self.blocking is None and self.state.get("program_running") \
+                    and self.s.get("controller_watchdog_hz", 0) > 0:
+                self.c.kickWatchdog()
+        self.shutdown()
+
+    def shutdown(self) -> None:
+        try:
+            if self.motion is not None and self.motion[1] == "servo":
+                self.c.servoStop(4.0)
+            elif self.state.get("program_running"):
+                self.c.stopJ(2.0, False)
+            self.c.stopScript()
+        except Exception:
+            pass
+        for obj in (self.c, self.r):
+            try:
+                obj.disconnect()
+            except Exception:
+                pass
+
+
+def _idle() -> Job:
+    while True:
+        yield
+
+
+def worker_main(settings: dict, cmd_conn, state_conn) -> None:
+    """Entry point of the worker process."""
+    try:
+        os.nice(int(settings.get("nice", 0)))
+    except (OSError, ValueError):
+        pass
+    try:
+        worker = ArmWorker(settings, cmd_conn, state_conn)
+    except Exception as exc:
+        try:
+            cmd_conn.send((0, "error", "fault", f"cannot connect to the controller at {settings.get('host')}: "
+                                                 f"{type(exc).__name__}: {exc}"))
+        except Exception:
+            pass
+        return
+    cmd_conn.send((0, "ok", {"pid": os.getpid()}))
+    worker.run()

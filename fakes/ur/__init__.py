@@ -1,0 +1,1 @@
+"""A fake UR controller (CB3 or e-Series) that the unmodified ``ur_rtde`` drives: ``python -m fakes.ur``."""

@@ -1,0 +1,68 @@
+"""``python -m fakes.ur --host 127.0.0.2 --profile ur10``: run one fake UR controller until killed."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from cellctl.config import load_robot_profile
+from cellctl.config.cell import profile_path
+
+from .controller import Controller, plane_from_dict
+from .server import HOOK_PORT, FakeUrServer, build_noise
+
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m fakes.ur", description=__doc__)
+    ap.add_argument("--host", default="127.0.0.2", help="loopback address to bind (ur_rtde's ports are fixed)")
+    ap.add_argument("--profile", default="ur10", help="robot profile name in config/robots/ or a path")
+    ap.add_argument("--hook-port", type=int, default=HOOK_PORT)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--q0", type=float, nargs=6, default=None, help="initial joint positions, rad")
+    ap.add_argument("--no-noise", action="store_true", help="switch off encoder, F/T and repeatability errors")
+    ap.add_argument("--world", default=None, help="world file (fakes.world): contact planes, noise, arm start")
+    ap.add_argument("--log-level", default="INFO")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    planes = []
+    noise = build_noise(None)
+    q0 = args.q0
+    contact_stiffness = None
+    if args.world:
+        from fakes.world import load_world
+        world = load_world(args.world)
+        args.profile = world.arm.profile
+        planes = [plane_from_dict(p) for p in world.contact_planes()]
+        noise = build_noise(world.arm.noise)
+        q0 = q0 or world.arm.q0
+        contact_stiffness = world.contact.stiffness
+    if args.no_noise:
+        noise = build_noise({"encoder_sigma": 0, "repeatability_sigma": 0, "force_sigma": 0, "torque_sigma": 0,
+                             "force_bias": 0, "torque_bias": 0})
+    profile = load_robot_profile(profile_path(args.profile, CONFIG_DIR))
+    core = Controller(profile, q0=None if q0 is None else np.asarray(q0), seed=args.seed, noise=noise)
+    core.arm.planes.extend(planes)
+    del contact_stiffness
+    server = FakeUrServer(core, args.host, args.hook_port)
+    server.start()
+    print(f"fakes.ur ready host={args.host} profile={profile.name} version={profile.controller_version} "
+          f"rate={profile.control_frequency_hz}Hz hooks={args.hook_port}", flush=True)
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    signal.signal(signal.SIGINT, lambda *_: done.set())
+    done.wait()
+    server.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

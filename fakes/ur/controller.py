@@ -1,0 +1,547 @@
+"""The controller's logic without sockets: registers, the control script's semantics, robot and safety state.
+
+The server (``fakes.ur.server``) calls :meth:`Controller.step` once per control cycle under its lock and
+packs :meth:`Controller.snapshot` for every streaming RTDE client.  The control script ``ur_rtde`` uploads
+is not interpreted as URScript: its behaviour — the register handshake and every command's semantics — is
+emulated here, cycle by cycle, as the script's main loop runs it.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from cellctl.config.robot import RobotProfile
+from cellctl.geometry import matrix_to_pose, pose_to_matrix
+from cellctl.kinematics import KinematicsError, UrKinematics
+
+from .arm_sim import (ArmNoise, ContactPlane, ForceMode, LinearMove, MotionError, Servo, SimulatedArm,
+                      SpeedJ, SpeedL, Stop, UntilContact, JointMove)
+
+log = logging.getLogger("fakes.ur")
+
+__all__ = ["Controller", "RobotMode", "SafetyMode", "RuntimeState", "COMMAND_NAMES"]
+
+
+class RobotMode:
+    POWER_OFF, POWER_ON, IDLE, RUNNING = 3, 4, 5, 7
+    NAMES = {-1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING", 3: "POWER_OFF",
+             4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING", 8: "UPDATING_FIRMWARE"}
+
+
+class SafetyMode:
+    NORMAL, PROTECTIVE_STOP, ROBOT_EMERGENCY_STOP = 1, 3, 7
+    NAMES = {1: "NORMAL", 2: "REDUCED", 3: "PROTECTIVE_STOP", 4: "RECOVERY", 5: "SAFEGUARD_STOP",
+             6: "SYSTEM_EMERGENCY_STOP", 7: "ROBOT_EMERGENCY_STOP", 8: "VIOLATION", 9: "FAULT"}
+
+
+class RuntimeState:
+    STOPPING, STOPPED, PLAYING, PAUSING, PAUSED, RESUMING = 0, 1, 2, 3, 4, 5
+    NAMES = {0: "STOPPING", 1: "STOPPED", 2: "PLAYING", 3: "PAUSING", 4: "PAUSED", 5: "RESUMING"}
+
+
+COMMAND_NAMES = {
+    1: "MOVEJ", 2: "MOVEJ_IK", 3: "MOVEL", 4: "MOVEL_FK", 6: "FORCE_MODE", 7: "FORCE_MODE_STOP",
+    8: "ZERO_FT_SENSOR", 9: "SPEEDJ", 10: "SPEEDL", 11: "SERVOJ", 12: "SERVOC", 15: "SPEED_STOP",
+    16: "SERVO_STOP", 17: "SET_PAYLOAD", 18: "TEACH_MODE", 19: "END_TEACH_MODE", 20: "FORCE_MODE_SET_DAMPING",
+    21: "FORCE_MODE_SET_GAIN_SCALING", 24: "SERVOL", 25: "TOOL_CONTACT", 26: "GET_STEPTIME",
+    27: "GET_ACTUAL_JOINT_POSITIONS_HISTORY", 28: "GET_TARGET_WAYPOINT", 29: "SET_TCP",
+    30: "GET_INVERSE_KINEMATICS_ARGS", 31: "PROTECTIVE_STOP", 33: "STOPL", 34: "STOPJ", 35: "SET_WATCHDOG",
+    36: "IS_POSE_WITHIN_SAFETY_LIMITS", 37: "IS_JOINTS_WITHIN_SAFETY_LIMITS", 38: "GET_JOINT_TORQUES",
+    39: "POSE_TRANS", 40: "GET_TCP_OFFSET", 41: "JOG_START", 42: "JOG_STOP", 43: "GET_FORWARD_KINEMATICS_DEFAULT",
+    44: "GET_FORWARD_KINEMATICS_ARGS", 45: "MOVE_PATH", 46: "GET_INVERSE_KINEMATICS_DEFAULT", 47: "IS_STEADY",
+    51: "MOVE_UNTIL_CONTACT", 52: "FREEDRIVE_MODE", 53: "END_FREEDRIVE_MODE", 54: "GET_FREEDRIVE_STATUS",
+    56: "SET_EXTERNAL_FORCE_TORQUE", 57: "FT_RTDE_INPUT_ENABLE", 58: "GET_ACTUAL_TOOL_FLANGE_POSE",
+    59: "SET_GRAVITY", 99: "WATCHDOG", 255: "STOP_SCRIPT",
+}
+REALTIME = {6, 9, 10, 11, 24, 25, 26, 27, 38, 58, 66, 67, 68, 69, 70, 71}
+READY, DONE = 1, 2
+UNLOCK_DELAY_S = 5.0
+
+
+@dataclass
+class _Busy:
+    """A blocking command the script is executing: DONE is written when ``motion`` has finished."""
+
+    cmd: int
+    motion: object
+
+
+class Controller:
+    """One simulated UR controller: the arm, the registers, the control script, the safety system."""
+
+    def __init__(self, profile: RobotProfile, q0: np.ndarray | None = None, seed: int = 0,
+                 noise: ArmNoise | None = None, clock_epoch: float | None = None, force_limit: float = 150.0):
+        self.profile = profile
+        self.kin = UrKinematics(profile)
+        self.version = tuple(int(x) for x in (profile.controller_version.split(".") + ["0"])[:4])
+        self.dt = 1.0 / profile.control_frequency_hz
+        self.rng = np.random.default_rng(seed)
+        q_init = np.array([0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]) if q0 is None else np.asarray(q0, float)
+        self.arm = SimulatedArm(self.kin, q_init, self.rng, noise or ArmNoise(), force_limit)
+        self.time = float(self.rng.uniform(1000.0, 5000.0)) if clock_epoch is None else float(clock_epoch)
+        self.in_int = [0] * 48
+        self.in_dbl = [0.0] * 48
+        self.out_int = [0] * 48
+        self.out_dbl = [0.0] * 48
+        self.in_bits = 0
+        self.robot_mode = RobotMode.RUNNING
+        self.safety_mode = SafetyMode.NORMAL
+        self.runtime_state = RuntimeState.STOPPED
+        self.protective_since: float | None = None  # host monotonic time of the protective stop
+        self.program_name = "<unnamed>"
+        self.int_offset = 0
+        self.float_offset = 0
+        self.executing = False
+        self.busy: _Busy | None = None
+        self.async_motion: object | None = None
+        self.async_wr_count = 0
+        self.async_op_id = 0
+        self.watchdog_hz = 0.0
+        self.last_kick = time.monotonic()
+        self.speed_fraction = 1.0
+        self.digital_out = 0
+        self.messages: list[str] = []
+        self.counters: dict[str, int] = {"cycles": 0, "commands": 0, "unimplemented": 0, "protective_stops": 0}
+        self.last_cmd = 0
+
+    # -- log ----------------------------------------------------------------------------------------------
+    def note(self, message: str, level: int = logging.INFO) -> None:
+        log.log(level, message)
+        self.messages.append(message)
+        if len(self.messages) > 200:
+            del self.messages[:100]
+
+    def at_least(self, major: int, minor: int) -> bool:
+        """Whether the controller runs at least version major.minor of its own series (``$5.4`` lines)."""
+        if self.version[0] != major:
+            return self.version[0] > major and major == 3  # CB3 lines ($3.x) also run on e-Series
+        return self.version[1] >= minor
+
+    # -- the program (port 30003) ----------------------------------------------------------------------------
+    def load_script(self, text: str) -> None:
+        """A program arrives on the script port: replace the running program and play it."""
+        first = text.strip().splitlines()[0] if text.strip() else ""
+        m = re.match(r"def\s+(\w+)\s*\(", first)
+        name = m.group(1) if m else "<no def>"
+        if name != "rtde_control":
+            self.counters["unimplemented"] += 1
+            self.note(f"script port: program {name!r} ({len(text)} bytes) is not the ur_rtde control script; "
+                      "this fake cannot run custom URScript — ignored", logging.WARNING)
+            return
+        if self.robot_mode != RobotMode.RUNNING or self.safety_mode != SafetyMode.NORMAL:
+            self.note(f"script port: cannot start {name}: robot mode {RobotMode.NAMES.get(self.robot_mode)}, "
+                      f"safety mode {SafetyMode.NAMES.get(self.safety_mode)}", logging.WARNING)
+            return
+        self.int_offset = _register_offset(text, "int")
+        self.float_offset = _register_offset(text, "float")
+        self.program_name = name
+        self.executing = False
+        self.busy = None
+        self.async_motion = None
+        self.watchdog_hz = 0.0
+        self.arm.force_mode = None
+        self.runtime_state = RuntimeState.PLAYING
+        self._async_finished()
+        self.out_int[self.int_offset] = READY
+        self.note(f"program {name} started (register offsets int {self.int_offset}, float {self.float_offset})")
+
+    def stop_program(self, why: str) -> None:
+        if self.runtime_state != RuntimeState.STOPPED:
+            self.note(f"program {self.program_name} stopped: {why}")
+        self.runtime_state = RuntimeState.STOPPED
+        self.busy = None
+        self.executing = False
+        self.arm.force_mode = None
+        if not isinstance(self.arm.motion, Stop) and not self.arm.motion.finished:
+            self.arm.stop(4.0)
+
+    # -- safety ----------------------------------------------------------------------------------------------
+    def protective_stop(self, reason: str) -> None:
+        if self.safety_mode == SafetyMode.PROTECTIVE_STOP:
+            return
+        self.counters["protective_stops"] += 1
+        self.note(f"PROTECTIVE STOP: {reason}", logging.WARNING)
+        self.arm.protective_stop(reason)
+        self.safety_mode = SafetyMode.PROTECTIVE_STOP
+        self.protective_since = time.monotonic()
+        self.busy = None
+        if self.runtime_state == RuntimeState.PLAYING:
+            self.runtime_state = RuntimeState.PAUSED
+
+    def unlock_protective_stop(self) -> tuple[bool, str]:
+        if self.safety_mode != SafetyMode.PROTECTIVE_STOP:
+            return True, "Protective stop releasing"
+        waited = time.monotonic() - (self.protective_since or 0.0)
+        if waited < UNLOCK_DELAY_S:
+            return False, (f"Cannot unlock protective stop until {UNLOCK_DELAY_S:.0f}s after occurrence. "
+                           "Always inspect cause of protective stop before unlocking")
+        self.safety_mode = SafetyMode.NORMAL
+        self.protective_since = None
+        self.arm.fault = None
+        self.note("protective stop unlocked")
+        return True, "Protective stop releasing"
+
+    def emergency_stop(self) -> None:
+        self.note("EMERGENCY STOP", logging.WARNING)
+        self.arm.protective_stop("emergency stop")
+        self.safety_mode = SafetyMode.ROBOT_EMERGENCY_STOP
+        self.robot_mode = RobotMode.POWER_OFF
+        self.stop_program("emergency stop")
+
+    def release_emergency_stop(self) -> None:
+        if self.safety_mode == SafetyMode.ROBOT_EMERGENCY_STOP:
+            self.safety_mode = SafetyMode.NORMAL
+            self.note("emergency stop released; power on and release the brakes to continue")
+
+    @property
+    def safety_status_bits(self) -> int:
+        m = self.safety_mode
+        bits = 0
+        if m == SafetyMode.NORMAL:
+            bits |= 1 << 0
+        if m == SafetyMode.PROTECTIVE_STOP:
+            bits |= 1 << 2
+        if m == SafetyMode.ROBOT_EMERGENCY_STOP:
+            bits |= (1 << 6) | (1 << 7)
+        return bits
+
+    @property
+    def robot_status_bits(self) -> int:
+        bits = 0
+        if self.robot_mode >= RobotMode.POWER_ON:
+            bits |= 1 << 0
+        if self.runtime_state == RuntimeState.PLAYING:
+            bits |= 1 << 1
+        return bits
+
+    # -- inputs ---------------------------------------------------------------------------------------------
+    def apply_inputs(self, values: dict[str, object], now: float) -> None:
+        """Values of one input data package, applied as the controller does (registers and IO)."""
+        for name, v in values.items():
+            if name.startswith("input_int_register_"):
+                i = int(name[19:])
+                self.in_int[i] = int(v)  # type: ignore[arg-type]
+                if i == self.int_offset:
+                    self.last_kick = now
+            elif name.startswith("input_double_register_"):
+                self.in_dbl[int(name[22:])] = float(v)  # type: ignore[arg-type]
+            elif name == "speed_slider_fraction" and values.get("speed_slider_mask"):
+                self.speed_fraction = float(v)  # type: ignore[arg-type]
+            elif name == "standard_digital_output":
+                mask = int(values.get("standard_digital_output_mask", 0))  # type: ignore[arg-type]
+                self.digital_out = (self.digital_out & ~mask) | (int(v) & mask)  # type: ignore[arg-type]
+
+    # -- the control cycle -----------------------------------------------------------------------------------
+    def step(self) -> None:
+        self.counters["cycles"] += 1
+        self.time += self.dt
+        try:
+            self._script_step()
+        except MotionError as exc:
+            self.stop_program(str(exc))
+        try:
+            reason = self.arm.step(self.dt)
+        except MotionError as exc:
+            self.arm.motion = Stop(deceleration=4.0)
+            self.stop_program(str(exc))
+            reason = None
+        if reason and self.safety_mode == SafetyMode.NORMAL:
+            self.protective_stop(reason)
+        if self.async_motion is not None and getattr(self.async_motion, "finished", True):
+            self.async_motion = None
+            self._async_finished()
+        if self.async_motion is not None and self.arm.motion is not self.async_motion:
+            self.async_motion = None
+            self._async_finished()
+
+    def _i(self, k: int) -> int:
+        return self.in_int[k + self.int_offset]
+
+    def _d(self, k: int, n: int = 1):
+        o = k + self.float_offset
+        return self.in_dbl[o] if n == 1 else np.array(self.in_dbl[o:o + n])
+
+    def _out_d(self, k: int, values) -> None:
+        for j, v in enumerate(values):
+            self.out_dbl[k + j + self.float_offset] = float(v)
+
+    def _out_i(self, k: int, v: int) -> None:
+        self.out_int[k + self.int_offset] = int(v)
+
+    def _write_async(self, value: int) -> None:
+        self.async_wr_count += 1
+        if self.async_wr_count > 127:
+            self.async_wr_count = 0
+        if value == 0:
+            self.async_op_id = (self.async_op_id + 1) % 128
+        reg = self.async_wr_count * 65536 + self.async_op_id * 16777216
+        if value >= 0:
+            reg += min(value, 32767) + 32768
+        self._out_i(2, reg)
+
+    def _async_finished(self) -> None:
+        self._write_async(-1)
+
+    def _script_step(self) -> None:
+        if self.runtime_state != RuntimeState.PLAYING:
+            return
+        now = time.monotonic()
+        if self.watchdog_hz > 0 and now - self.last_kick > 1.0 / self.watchdog_hz:
+            self.note(f"RTDE watchdog: input_int_register_{self.int_offset} not updated for "
+                      f"{now - self.last_kick:.3f} s (min frequency {self.watchdog_hz:g} Hz): stopping the program",
+                      logging.WARNING)
+            self.arm.stop(4.0)
+            self.stop_program("RTDE input watchdog")
+            return
+        if self.busy is not None:
+            m = self.busy.motion
+            if getattr(m, "finished", True) or self.arm.motion is not m and self.arm.force_mode is not m:
+                self.busy = None
+                self._out_i(0, DONE)
+            return
+        cmd = self._i(0)
+        if cmd in REALTIME:
+            self._process(cmd)
+            self._out_i(0, READY)
+        elif cmd == 0:
+            self.executing = False
+            self._out_i(0, READY)
+        elif not self.executing:
+            self.executing = True
+            if cmd == 255:
+                self.stop_program("STOP_SCRIPT received")
+                return
+            self._process(cmd)
+            if self.busy is None:
+                self._out_i(0, DONE)
+
+    def _move(self, cmd: int, start) -> None:
+        """A move: async ones answer DONE at once and report progress; sync ones block until the end."""
+        is_async = self._i(1) == 1
+        start()
+        if is_async:
+            self.async_motion = self.arm.motion
+            self._write_async(0)
+        else:
+            self.busy = _Busy(cmd, self.arm.motion)
+
+    def _process(self, cmd: int) -> None:
+        arm = self.arm
+        if cmd != self.last_cmd or cmd not in REALTIME:
+            self.counters["commands"] += 1
+            log.debug("command %d %s", cmd, COMMAND_NAMES.get(cmd, "?"))
+        self.last_cmd = cmd
+        if cmd in (1, 2, 3, 4):
+            v, a = self._d(6), self._d(7)
+            target = self._d(0, 6)
+            if cmd == 1:
+                self._move(cmd, lambda: arm.movej(target, v, a))
+            elif cmd == 2:
+                q = self._ik(pose_to_matrix(target))
+                self._move(cmd, lambda: arm.movej(q, v, a))
+            elif cmd == 3:
+                self._move(cmd, lambda: arm.movel(target, v, a))
+            else:
+                pose = matrix_to_pose(self.kin.fk(target) @ arm.tcp)
+                self._move(cmd, lambda: arm.movel(pose, v, a))
+        elif cmd == 6:
+            sel = np.array([self._i(k) for k in range(2, 8)], dtype=float)
+            if self._i(1) != 2:
+                self.note(f"force_mode type {self._i(1)} is simulated as type 2 (task frame as given)")
+            fm = arm.force_mode if isinstance(arm.force_mode, ForceMode) else ForceMode()
+            fm.task_frame = pose_to_matrix(self._d(0, 6))
+            fm.selection, fm.wrench, fm.limits = sel, self._d(6, 6), self._d(12, 6)
+            arm.force_mode = fm
+        elif cmd == 7:
+            arm.force_mode = None
+            arm.stop(10.0, linear=True)
+            self.busy = _Busy(cmd, arm.motion)
+        elif cmd == 8:
+            arm.zero_ft()
+        elif cmd == 9:
+            if isinstance(arm.motion, SpeedJ):
+                arm.motion.target, arm.motion.a = self._d(0, 6), self._d(6)
+            else:
+                arm.start(SpeedJ(target=self._d(0, 6), a=self._d(6)))
+        elif cmd == 10:
+            if isinstance(arm.motion, SpeedL):
+                arm.motion.target, arm.motion.a = self._d(0, 6), self._d(6)
+            else:
+                arm.start(SpeedL(target=self._d(0, 6), a=self._d(6), current=arm.tcp_speed.copy()))
+        elif cmd in (11, 24):
+            q = self._d(0, 6) if cmd == 11 else self._ik(pose_to_matrix(self._d(0, 6)) @ arm.tcp_inv)
+            if not isinstance(arm.motion, Servo):
+                arm.start(Servo(target=arm.q.copy()))
+            arm.motion.retarget(q, self._d(8), self._d(9), self._d(10))
+        elif cmd in (15, 16):
+            arm.stop(self._d(0), linear=cmd == 15 and isinstance(arm.motion, SpeedL))
+            self.busy = _Busy(cmd, arm.motion)
+        elif cmd == 17:
+            arm.payload, arm.payload_cog = self._d(0), self._d(1, 3)
+        elif cmd == 20 or cmd == 21:
+            if cmd == 21 and isinstance(arm.force_mode, ForceMode):
+                arm.force_mode.gain_scaling = float(self._d(0))
+            self.note(f"{COMMAND_NAMES[cmd]}({self._d(0):g}) accepted; the admittance model keeps its damping")
+        elif cmd == 25:
+            if self.at_least(5, 4):
+                self._out_i(1, 1 if np.linalg.norm(arm.force_true[:3]) >= 10.0 else 0)
+        elif cmd == 26:
+            if self.at_least(5, 4):
+                self._out_d(0, [self.dt])
+        elif cmd == 27:
+            if self.at_least(5, 4):
+                steps = max(0, min(self._i(1), len(arm.q_history) - 1))
+                self._out_d(0, arm.q_history[-1 - steps])
+        elif cmd == 28:
+            if self.at_least(5, 3):
+                target = arm.motion.T1 if isinstance(arm.motion, LinearMove) else arm.B_T_tcp
+                self._out_d(0, matrix_to_pose(target))
+        elif cmd == 29:
+            arm.set_tcp(self._d(0, 6))
+        elif cmd in (30, 46):
+            T = pose_to_matrix(self._d(0, 6)) @ arm.tcp_inv
+            seed = self._d(6, 6) if cmd == 30 else arm.q
+            self._out_d(0, self._ik(T, seed))
+        elif cmd == 31:
+            self.protective_stop("PROTECTIVE_STOP command (triggerProtectiveStop)")
+        elif cmd in (33, 34):
+            is_async = self._i(1) == 1
+            arm.stop(self._d(0), linear=cmd == 33)
+            if is_async:
+                self.async_motion = arm.motion
+                self._write_async(0)
+            else:
+                self.busy = _Busy(cmd, arm.motion)
+        elif cmd == 35:
+            self.watchdog_hz = float(self._d(0))
+            self.last_kick = time.monotonic()
+            self.note(f"RTDE watchdog set on input_int_register_{self.int_offset}: {self.watchdog_hz:g} Hz")
+        elif cmd == 36:
+            try:
+                self.kin.ik(pose_to_matrix(self._d(0, 6)) @ arm.tcp_inv, arm.q)
+                self._out_i(1, 1)
+            except KinematicsError:
+                self._out_i(1, 0)
+        elif cmd == 37:
+            self._out_i(1, 1 if self.kin.within_limits(self._d(0, 6)) else 0)
+        elif cmd == 38:
+            self._out_d(0, arm.joint_torques())
+        elif cmd == 39:
+            self._out_d(0, matrix_to_pose(pose_to_matrix(self._d(0, 6)) @ pose_to_matrix(self._d(6, 6))))
+        elif cmd == 40:
+            self._out_d(0, matrix_to_pose(arm.tcp))
+        elif cmd == 43:
+            self._out_d(0, arm.tcp_pose)
+        elif cmd == 44:
+            self._out_d(0, matrix_to_pose(self.kin.fk(self._d(0, 6)) @ pose_to_matrix(self._d(6, 6))))
+        elif cmd == 47:
+            self._out_i(1, 1 if arm.steady else 0)
+        elif cmd == 51:
+            if not self.at_least(5, 4):
+                self.note("MOVE_UNTIL_CONTACT needs tool_contact (5.4+): the script of this controller version "
+                          "has no body for it, so it returns at once", logging.WARNING)
+                return
+            xd, acc = self._d(0, 6), self._d(12)
+            arm.start(UntilContact(speed=SpeedL(target=xd, a=acc, current=arm.tcp_speed.copy())))
+            self.busy = _Busy(cmd, arm.motion)
+        elif cmd == 58:
+            self._out_d(0, matrix_to_pose(arm.B_T_E))
+        elif cmd == 99:
+            pass  # watchdog kick: the register update itself is the kick
+        else:
+            self.counters["unimplemented"] += 1
+            self.note(f"command {cmd} ({COMMAND_NAMES.get(cmd, 'unknown')}) is not implemented by fakes.ur: "
+                      "answered DONE without effect", logging.WARNING)
+
+    def _ik(self, B_T_E: np.ndarray, seed: np.ndarray | None = None) -> np.ndarray:
+        try:
+            return self.kin.ik(B_T_E, self.arm.q if seed is None else seed)
+        except KinematicsError as exc:
+            raise MotionError(f"get_inverse_kin() failed: {exc}") from None
+
+    # -- outputs -------------------------------------------------------------------------------------------
+    def snapshot(self) -> dict[str, object]:
+        """Every output variable's value for this cycle (kinematics computed once, in the arm's step)."""
+        arm = self.arm
+        q = arm.measured_q()
+        tcp_pose = tuple(matrix_to_pose(self.kin.fk(q) @ arm.tcp)) if arm.noise.encoder_sigma > 0 else tuple(arm.tcp_pose)
+        zeros6 = (0.0,) * 6
+        force = arm.measured_force()
+        running = 1 if self.robot_mode == RobotMode.RUNNING else 0
+        s: dict[str, object] = {
+            "timestamp": self.time, "target_q": tuple(arm.q), "target_qd": tuple(arm.qd),
+            "target_qdd": tuple(arm.qdd), "target_current": zeros6, "target_moment": zeros6,
+            "actual_q": tuple(q), "actual_qd": tuple(arm.qd), "actual_current": zeros6,
+            "actual_current_window": zeros6, "joint_control_output": zeros6,
+            "actual_TCP_pose": tcp_pose, "actual_TCP_speed": tuple(arm.tcp_speed),
+            "actual_TCP_force": tuple(force), "target_TCP_pose": tuple(arm.tcp_pose),
+            "target_TCP_speed": tuple(arm.tcp_speed), "actual_digital_input_bits": 0,
+            "joint_temperatures": (35.0,) * 6, "actual_execution_time": 0.3, "robot_mode": self.robot_mode,
+            "joint_mode": (253 if running else 229,) * 6, "safety_mode": self.safety_mode,
+            "safety_status": self.safety_mode, "actual_tool_accelerometer": (0.0, 0.0, 9.81),
+            "speed_scaling": 1.0 if running else 0.0, "target_speed_fraction": self.speed_fraction,
+            "actual_momentum": 0.0, "actual_main_voltage": 48.0, "actual_robot_voltage": 48.0 * running,
+            "actual_robot_current": 0.5 * running, "actual_joint_voltage": (47.5 * running,) * 6,
+            "actual_digital_output_bits": self.digital_out, "runtime_state": self.runtime_state,
+            "elbow_position": (0.0, 0.0, 0.0), "elbow_velocity": (0.0, 0.0, 0.0),
+            "robot_status_bits": self.robot_status_bits, "safety_status_bits": self.safety_status_bits,
+            "standard_analog_input0": 0.0, "standard_analog_input1": 0.0, "standard_analog_output0": 0.0,
+            "standard_analog_output1": 0.0, "actual_current_as_torque": tuple(arm.joint_torques()),
+            "ft_raw_wrench": tuple(force), "payload": arm.payload, "payload_cog": tuple(arm.payload_cog),
+            "payload_inertia": zeros6, "tcp_force_scalar": float(np.linalg.norm(force[:3])),
+        }
+        return s
+
+    def value(self, snap: dict[str, object], name: str) -> object:
+        v = snap.get(name)
+        if v is not None:
+            return v
+        if name.startswith("output_int_register_"):
+            return self.out_int[int(name[20:])]
+        if name.startswith("output_double_register_"):
+            return self.out_dbl[int(name[23:])]
+        if name.startswith("input_int_register_"):
+            return self.in_int[int(name[19:])]
+        if name.startswith("input_double_register_"):
+            return self.in_dbl[int(name[22:])]
+        if name.startswith("output_bit_register") or name.startswith("input_bit_register"):
+            return 0 if "registers" in name else False
+        return 0.0 if name in ("tool_analog_input0", "tool_analog_input1", "tool_output_current",
+                               "tool_temperature", "io_current", "euromap67_24V_voltage",
+                               "euromap67_24V_current") else 0
+
+    def ground_truth(self) -> dict[str, object]:
+        arm = self.arm
+        return {
+            "controller_time": self.time, "host_time": time.monotonic(), "q": arm.q.tolist(), "qd": arm.qd.tolist(),
+            "B_T_E_controller": matrix_to_pose(arm.B_T_E).tolist(), "B_T_E": matrix_to_pose(arm.true_flange()).tolist(),
+            "tcp_pose": arm.tcp_pose.tolist(), "force_true": arm.force_true.tolist(), "motion": arm.motion.kind,
+            "force_mode": arm.force_mode is not None, "robot_mode": self.robot_mode, "safety_mode": self.safety_mode,
+            "runtime_state": self.runtime_state, "program": self.program_name, "watchdog_hz": self.watchdog_hz,
+            "fault": arm.fault, "planes": [p.as_dict() for p in arm.planes], "counters": dict(self.counters),
+            "messages": self.messages[-20:],
+        }
+
+
+def _register_offset(text: str, kind: str) -> int:
+    """The value the client put after ``# <kind> register offset`` (0 or 24)."""
+    m = re.search(rf"reg_offset_{kind}\s*=\s*(\d+)", text)
+    if m:
+        return int(m.group(1))
+    m = re.search(rf"(\d+)\s*#\s*{kind} register offset", text)
+    return int(m.group(1)) if m else 0
+
+
+def plane_from_dict(d: dict) -> ContactPlane:
+    """A contact plane from a hook request or world file (keys as :meth:`ContactPlane.as_dict`)."""
+    he = d.get("half_extent")
+    return ContactPlane(point=np.asarray(d["point"], float), normal=np.asarray(d["normal"], float),
+                        stiffness=float(d.get("stiffness", 2.0e4)), damping=float(d.get("damping", 200.0)),
+                        half_extent=None if he is None else (float(he[0]), float(he[1])),
+                        u_axis=None if d.get("u_axis") is None else np.asarray(d["u_axis"], float),
+                        thickness=float(d.get("thickness", 0.05)), name=str(d.get("name", "plane")))

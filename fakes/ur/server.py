@@ -1,0 +1,547 @@
+"""The fake UR controller's sockets: RTDE (30004), dashboard (29999), script (30003) and the test hooks.
+
+Plain threads and blocking sockets: one thread per connection reads requests, one tick thread runs the
+control cycle at the profile's rate (125 or 500 Hz), sleeping to absolute deadlines, and writes the data
+packages.  Everything shared is guarded by one lock.  Run it in its own process (``python -m fakes.ur``):
+``ur_rtde``'s constructors hold the GIL while they wait for replies, so a fake in the client's process
+deadlocks.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import socket
+import struct
+import threading
+import time
+from collections import deque
+
+import numpy as np
+
+from .arm_sim import ArmNoise
+from .controller import Controller, RobotMode, RuntimeState, SafetyMode, plane_from_dict
+from .wire import (HEADER, RTDE_CONTROL_PACKAGE_PAUSE, RTDE_CONTROL_PACKAGE_SETUP_INPUTS,
+                   RTDE_CONTROL_PACKAGE_SETUP_OUTPUTS, RTDE_CONTROL_PACKAGE_START, RTDE_DATA_PACKAGE,
+                   RTDE_GET_URCONTROL_VERSION, RTDE_REQUEST_PROTOCOL_VERSION, Recipe, input_type, output_type, pack)
+
+log = logging.getLogger("fakes.ur")
+
+__all__ = ["FakeUrServer", "RTDE_PORT", "DASHBOARD_PORT", "SCRIPT_PORT", "HOOK_PORT"]
+
+RTDE_PORT, DASHBOARD_PORT, SCRIPT_PORT, HOOK_PORT = 30004, 29999, 30003, 30100
+
+
+def _recv_exact(sock: socket.socket, n: int) -> bytes | None:
+    buf = bytearray()
+    while len(buf) < n:
+        try:
+            chunk = sock.recv(n - len(buf))
+        except OSError:
+            return None
+        if not chunk:
+            return None
+        buf += chunk
+    return bytes(buf)
+
+
+class _RtdeConnection:
+    """One RTDE client: its protocol version, output recipe, input recipes and the inputs it holds."""
+
+    def __init__(self, server: "FakeUrServer", sock: socket.socket, peer: tuple):
+        self.server = server
+        self.sock = sock
+        self.peer = peer
+        self.protocol = 1
+        self.output: Recipe | None = None
+        self.decimation = 1
+        self.inputs: dict[int, Recipe] = {}
+        self.next_input_id = 1
+        self.claimed: set[str] = set()
+        self.streaming = False
+        self.alive = True
+        self.delayed: deque[tuple[float, bytes]] = deque()
+        self.send_lock = threading.Lock()
+
+    def send(self, data: bytes) -> None:
+        with self.send_lock:
+            try:
+                self.sock.sendall(data)
+            except OSError:
+                self.close()
+
+    def close(self) -> None:
+        if self.alive:
+            self.alive = False
+            try:
+                self.sock.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+            self.sock.close()
+
+    def run(self) -> None:
+        try:
+            while self.alive:
+                head = _recv_exact(self.sock, 3)
+                if head is None:
+                    break
+                size, ptype = HEADER.unpack(head)
+                if size < 3:
+                    log.warning("RTDE %s: malformed header (size %d): closing", self.peer, size)
+                    break
+                payload = _recv_exact(self.sock, size - 3) if size > 3 else b""
+                if payload is None:
+                    break
+                try:
+                    self.handle(ptype, payload)
+                except (struct.error, ValueError, UnicodeDecodeError, IndexError) as exc:
+                    log.warning("RTDE %s: malformed package type %d (%d bytes) ignored: %s", self.peer, ptype,
+                                size, exc)
+        finally:
+            self.close()
+            self.server._forget_rtde(self)
+
+    def handle(self, ptype: int, payload: bytes) -> None:
+        srv = self.server
+        if ptype == RTDE_REQUEST_PROTOCOL_VERSION:
+            (self.protocol,) = struct.unpack(">H", payload[:2])
+            self.send(pack(ptype, bytes([1 if self.protocol in (1, 2) else 0])))
+        elif ptype == RTDE_GET_URCONTROL_VERSION:
+            self.send(pack(ptype, struct.pack(">IIII", *srv.core.version)))
+        elif ptype == RTDE_CONTROL_PACKAGE_SETUP_OUTPUTS:
+            if self.protocol >= 2:
+                (freq,) = struct.unpack(">d", payload[:8])
+                text = payload[8:].decode()
+            else:
+                freq, text = srv.rate, payload.decode()
+            names = [n for n in text.split(",") if n]
+            types = [output_type(n) or "NOT_FOUND" for n in names]
+            ok = names and "NOT_FOUND" not in types
+            if ok:
+                self.output = Recipe.build(1, names, types)
+                freq = srv.rate if freq <= 0 or freq > srv.rate else freq
+                self.decimation = max(1, int(round(srv.rate / freq)))
+            else:
+                log.warning("RTDE %s: output recipe with unknown variables %s", self.peer,
+                            [n for n, t in zip(names, types) if t == "NOT_FOUND"])
+            self.send(pack(ptype, bytes([1 if ok else 0]) + ",".join(types).encode()))
+        elif ptype == RTDE_CONTROL_PACKAGE_SETUP_INPUTS:
+            names = [n for n in payload.decode().split(",") if n]
+            with srv.lock:
+                types = []
+                for n in names:
+                    t = input_type(n)
+                    holder = srv.input_owner.get(n)
+                    types.append("NOT_FOUND" if t is None else "IN_USE" if holder not in (None, self) else t)
+                ok = names and all(t not in ("NOT_FOUND", "IN_USE") for t in types)
+                rid = 0
+                if ok:
+                    rid = self.next_input_id
+                    self.next_input_id += 1
+                    self.inputs[rid] = Recipe.build(rid, names, types)
+                    for n in names:
+                        srv.input_owner[n] = self
+                        self.claimed.add(n)
+            if not ok:
+                log.warning("RTDE %s: input recipe refused: %s", self.peer, dict(zip(names, types)))
+            self.send(pack(ptype, bytes([rid]) + ",".join(types).encode()))
+        elif ptype == RTDE_CONTROL_PACKAGE_START:
+            self.streaming = self.output is not None
+            self.send(pack(ptype, bytes([1 if self.streaming else 0])))
+        elif ptype == RTDE_CONTROL_PACKAGE_PAUSE:
+            self.streaming = False
+            self.send(pack(ptype, b"\x01"))
+        elif ptype == RTDE_DATA_PACKAGE:
+            rid = payload[0]
+            recipe = self.inputs.get(rid)
+            if recipe is None:
+                log.warning("RTDE %s: data package for unknown input recipe %d ignored", self.peer, rid)
+                return
+            if len(payload) != recipe.struct.size:
+                srv.core.counters["bad_packages"] = srv.core.counters.get("bad_packages", 0) + 1
+                log.warning("RTDE %s: input recipe %d package has %d bytes, expected %d: ignored", self.peer, rid,
+                            len(payload), recipe.struct.size)
+                return
+            values = recipe.unpack(payload)
+            with srv.lock:
+                srv.core.apply_inputs(values, time.monotonic())
+        else:
+            log.warning("RTDE %s: unknown package type %d ignored", self.peer, ptype)
+
+
+class FakeUrServer:
+    """The fake controller process: servers, control cycle and hooks around one :class:`Controller`."""
+
+    def __init__(self, core: Controller, host: str, hook_port: int = HOOK_PORT):
+        self.core = core
+        self.host = host
+        self.hook_port = hook_port
+        self.rate = float(core.profile.control_frequency_hz)
+        self.lock = threading.RLock()
+        self.rtde: list[_RtdeConnection] = []
+        self.input_owner: dict[str, _RtdeConnection] = {}
+        self.others: list[socket.socket] = []  # dashboard and script connections (dropped by the hook)
+        self.frozen = False
+        self.latency = 0.0
+        self.running = threading.Event()
+        self.listeners: list[socket.socket] = []
+        self.tick_stats = {"late_cycles": 0, "max_lateness_s": 0.0}
+        self._tick = 0
+
+    # -- lifecycle ------------------------------------------------------------------------------------------
+    def start(self) -> None:
+        self.running.set()
+        for port, handler in ((RTDE_PORT, self._serve_rtde), (DASHBOARD_PORT, self._serve_dashboard),
+                              (SCRIPT_PORT, self._serve_script), (self.hook_port, self._serve_hooks)):
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            s.bind((self.host, port))
+            s.listen(8)
+            self.listeners.append(s)
+            threading.Thread(target=self._accept, args=(s, handler), daemon=True, name=f"accept-{port}").start()
+        threading.Thread(target=self._cycle, daemon=True, name="control-cycle").start()
+
+    def stop(self) -> None:
+        self.running.clear()
+        for s in self.listeners:
+            s.close()
+        self.drop_connections()
+
+    def _accept(self, listener: socket.socket, handler) -> None:
+        while self.running.is_set():
+            try:
+                sock, peer = listener.accept()
+            except OSError:
+                return
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            threading.Thread(target=handler, args=(sock, peer), daemon=True).start()
+
+    def drop_connections(self) -> None:
+        with self.lock:
+            conns, others = list(self.rtde), list(self.others)
+        for c in conns:
+            c.close()
+        for s in others:
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+                s.close()
+            except OSError:
+                pass
+
+    # -- RTDE -----------------------------------------------------------------------------------------------
+    def _serve_rtde(self, sock: socket.socket, peer: tuple) -> None:
+        sock.settimeout(None)
+        conn = _RtdeConnection(self, sock, peer)
+        with self.lock:
+            self.rtde.append(conn)
+        conn.run()
+
+    def _forget_rtde(self, conn: _RtdeConnection) -> None:
+        with self.lock:
+            if conn in self.rtde:
+                self.rtde.remove(conn)
+            for n in conn.claimed:
+                if self.input_owner.get(n) is conn:
+                    del self.input_owner[n]
+            conn.claimed.clear()
+
+    def _cycle(self) -> None:
+        period = 1.0 / self.rate
+        deadline = time.monotonic()
+        while self.running.is_set():
+            deadline += period
+            outgoing: list[tuple[_RtdeConnection, bytes]] = []
+            with self.lock:
+                self.core.step()
+                self._tick += 1
+                streams = [c for c in self.rtde if c.streaming and c.alive and self._tick % c.decimation == 0]
+                if streams and not self.frozen:
+                    snap = self.core.snapshot()
+                    value = self.core.value
+                    for c in streams:
+                        flat: list = [c.output.id]
+                        for name in c.output.names:
+                            v = value(snap, name)
+                            if isinstance(v, tuple):
+                                flat.extend(v)
+                            else:
+                                flat.append(v)
+                        outgoing.append((c, pack(RTDE_DATA_PACKAGE, c.output.struct.pack(*flat))))
+                latency = self.latency
+            now = time.monotonic()
+            for c, data in outgoing:
+                if latency > 0:
+                    c.delayed.append((now + latency, data))
+                else:
+                    c.send(data)
+            if latency > 0 or any(c.delayed for c in self.rtde):
+                for c in list(self.rtde):
+                    while c.delayed and c.delayed[0][0] <= now:
+                        c.send(c.delayed.popleft()[1])
+            lateness = time.monotonic() - deadline
+            if lateness > 0:
+                if lateness > period:
+                    self.tick_stats["late_cycles"] += 1
+                self.tick_stats["max_lateness_s"] = max(self.tick_stats["max_lateness_s"], lateness)
+                if lateness > 20 * period:
+                    deadline = time.monotonic()  # overloaded: do not try to catch up a burst of cycles
+            else:
+                time.sleep(-lateness)
+
+    # -- dashboard (line protocol) ---------------------------------------------------------------------------
+    def _serve_dashboard(self, sock: socket.socket, peer: tuple) -> None:
+        with self.lock:
+            self.others.append(sock)
+        f = sock.makefile("rb")
+        try:
+            sock.sendall(b"Connected: Universal Robots Dashboard Server\n")
+            for raw in f:
+                line = raw.decode(errors="replace").strip()
+                if not line:
+                    continue
+                reply = self.dashboard(line)
+                sock.sendall(reply.encode() + b"\n")
+                if line == "quit":
+                    break
+        except OSError:
+            pass
+        finally:
+            with self.lock:
+                if sock in self.others:
+                    self.others.remove(sock)
+            try:
+                sock.close()
+            except OSError:
+                pass
+
+    def dashboard(self, line: str) -> str:
+        core = self.core
+        cmd = line.strip()
+        low = cmd.lower()
+        with self.lock:
+            version = ".".join(str(v) for v in core.version)
+            if low == "polyscopeversion":
+                return f"URSoftware {version} (Dec 14 2026)"
+            if low == "get serial number":
+                return "20235500001"
+            if low == "is in remote control":
+                return "true"
+            if low == "get robot model":
+                return core.profile.model.replace("e", "") if core.profile.series == "e-series" else core.profile.model
+            if low == "play":
+                if core.program_name != "rtde_control" or core.safety_mode != SafetyMode.NORMAL \
+                        or core.robot_mode != RobotMode.RUNNING:
+                    return "Failed to execute: play"
+                if core.runtime_state == RuntimeState.PAUSED:
+                    core.runtime_state = RuntimeState.PLAYING
+                    core.busy, core.executing = None, False
+                    core.out_int[core.int_offset] = 1
+                    core.note("program resumed (dashboard play)")
+                elif core.runtime_state == RuntimeState.STOPPED:
+                    core.load_script("def rtde_control():\nend\n")
+                return "Starting program"
+            if low == "stop":
+                core.stop_program("dashboard stop")
+                return "Stopped"
+            if low == "pause":
+                if core.runtime_state != RuntimeState.PLAYING:
+                    return "Failed to execute: pause"
+                core.runtime_state = RuntimeState.PAUSED
+                core.arm.stop(4.0)
+                return "Pausing program"
+            if low == "unlock protective stop":
+                return core.unlock_protective_stop()[1]
+            if low == "robotmode":
+                return f"Robotmode: {RobotMode.NAMES.get(core.robot_mode, 'UNKNOWN')}"
+            if low == "safetymode":
+                return f"Safetymode: {SafetyMode.NAMES.get(core.safety_mode, 'UNKNOWN')}"
+            if low == "safetystatus":
+                return f"Safetystatus: {SafetyMode.NAMES.get(core.safety_mode, 'UNKNOWN')}"
+            if low == "programstate":
+                state = {RuntimeState.PLAYING: "PLAYING", RuntimeState.PAUSED: "PAUSED"}.get(core.runtime_state,
+                                                                                            "STOPPED")
+                return f"{state} {core.program_name}.urp"
+            if low == "running":
+                return f"Program running: {'true' if core.runtime_state == RuntimeState.PLAYING else 'false'}"
+            if low == "power on":
+                if core.safety_mode != SafetyMode.NORMAL:
+                    return "Failed to execute: power on"
+                if core.robot_mode == RobotMode.POWER_OFF:
+                    core.robot_mode = RobotMode.IDLE
+                return "Powering on"
+            if low == "power off":
+                core.stop_program("power off")
+                core.robot_mode = RobotMode.POWER_OFF
+                return "Powering off"
+            if low == "brake release":
+                if core.robot_mode in (RobotMode.IDLE, RobotMode.POWER_ON):
+                    core.robot_mode = RobotMode.RUNNING
+                return "Brake releasing"
+            if low == "close safety popup":
+                return "closing safety popup"
+            if low == "close popup":
+                return "closing popup"
+            if low.startswith("popup"):
+                return "showing popup"
+            if low == "restart safety":
+                if core.safety_mode != SafetyMode.ROBOT_EMERGENCY_STOP:
+                    core.safety_mode = SafetyMode.NORMAL
+                    core.robot_mode = RobotMode.POWER_OFF
+                return "Restarting safety"
+            if low.startswith("load "):
+                return f"Loading program: {cmd[5:]}"
+            if low == "get loaded program":
+                return f"Loaded program: /programs/{core.program_name}.urp"
+            if low == "isprogramsaved":
+                return f"True {core.program_name}.urp"
+            if low.startswith("addtolog"):
+                return "Added log message"
+            if low == "quit":
+                return "Disconnected"
+            if low == "shutdown":
+                return "Shutting down"
+            if low == "get operational mode":
+                return "NONE"
+            log.warning("dashboard: unknown command %r", cmd)
+            return f"could not understand: '{cmd}'"
+
+    # -- script port -----------------------------------------------------------------------------------------
+    def _serve_script(self, sock: socket.socket, peer: tuple) -> None:
+        with self.lock:
+            self.others.append(sock)
+        buf = ""
+        end = re.compile(r"^end[ \t]*$", re.M)
+        try:
+            while True:
+                chunk = sock.recv(65536)
+                if not chunk:
+                    break
+                buf += chunk.decode(errors="replace")
+                while True:
+                    m = end.search(buf)
+                    if not m:
+                        break
+                    program, buf = buf[:m.end()], buf[m.end():]
+                    with self.lock:
+                        self.core.load_script(program)
+        except OSError:
+            pass
+        finally:
+            with self.lock:
+                if sock in self.others:
+                    self.others.remove(sock)
+            sock.close()
+
+    # -- test hooks (JSON lines) -----------------------------------------------------------------------------
+    def _serve_hooks(self, sock: socket.socket, peer: tuple) -> None:
+        f = sock.makefile("rwb")
+        try:
+            for raw in f:
+                try:
+                    req = json.loads(raw)
+                    if not isinstance(req, dict) or "op" not in req:
+                        raise ValueError("a hook request is a JSON object with an 'op' key")
+                    if req["op"] == "subscribe":
+                        self._stream_truth(f, float(req.get("rate_hz", 100.0)))
+                        return
+                    reply = {"ok": True, **(self.hook(req) or {})}
+                except Exception as exc:  # a bad request is answered, never a crash
+                    reply = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+                f.write(json.dumps(reply).encode() + b"\n")
+                f.flush()
+        except OSError:
+            pass
+        finally:
+            try:
+                sock.close()
+            except OSError:
+                pass
+
+    def _stream_truth(self, f, rate_hz: float) -> None:
+        period = 1.0 / min(max(rate_hz, 1.0), self.rate)
+        deadline = time.monotonic()
+        while self.running.is_set():
+            with self.lock:
+                arm = self.core.arm
+                msg = {"controller_time": self.core.time, "host_time": time.monotonic(),
+                       "B_T_E": arm.true_flange().tolist(), "q": arm.q.tolist()}
+            f.write(json.dumps(msg).encode() + b"\n")
+            f.flush()
+            deadline += period
+            time.sleep(max(0.0, deadline - time.monotonic()))
+
+    def hook(self, req: dict) -> dict | None:
+        op = req["op"]
+        core = self.core
+        if op == "state":
+            with self.lock:
+                gt = core.ground_truth()
+            gt["frozen"], gt["latency_s"] = self.frozen, self.latency
+            gt["rtde_clients"] = len(self.rtde)
+            gt["tick"] = dict(self.tick_stats)
+            return gt
+        if op == "protective_stop":
+            with self.lock:
+                core.protective_stop(str(req.get("reason", "injected by test hook")))
+            return None
+        if op == "emergency_stop":
+            with self.lock:
+                core.emergency_stop()
+            return None
+        if op == "release_emergency_stop":
+            with self.lock:
+                core.release_emergency_stop()
+            return None
+        if op == "freeze":
+            self.frozen = bool(req.get("on", True))
+            core.note(f"test hook: freeze {'on' if self.frozen else 'off'}")
+            return None
+        if op == "drop":
+            core.note("test hook: dropping every connection")
+            self.drop_connections()
+            return None
+        if op == "latency":
+            self.latency = max(0.0, float(req.get("seconds", 0.0)))
+            return None
+        if op == "add_plane":
+            plane = plane_from_dict(req["plane"])
+            with self.lock:
+                core.arm.planes.append(plane)
+            return {"planes": len(core.arm.planes)}
+        if op == "clear_planes":
+            with self.lock:
+                core.arm.planes.clear()
+            return None
+        if op == "noise":
+            with self.lock:
+                for k, v in req.items():
+                    if k != "op":
+                        if not hasattr(core.arm.noise, k):
+                            raise ValueError(f"unknown noise parameter {k!r}; known: {list(vars(core.arm.noise))}")
+                        setattr(core.arm.noise, k, float(v))
+                if req.get("force_bias") == 0 and req.get("torque_bias", 0) == 0:
+                    core.arm.ft_bias[:] = 0.0
+            return None
+        if op == "set_q":
+            with self.lock:
+                q = np.asarray(req["q"], float)
+                if q.shape != (6,) or not core.kin.within_limits(q):
+                    raise ValueError(f"set_q: need 6 joint values within the limits, got {req['q']!r}")
+                core.arm.q, core.arm.qd = q.copy(), np.zeros(6)
+                core.arm.motion.finished = True
+                core.arm._update_kinematics()
+            return None
+        if op == "force_limit":
+            core.arm.force_limit = float(req["newtons"])
+            return None
+        raise ValueError(f"unknown hook op {op!r}")
+
+
+def build_noise(d: dict | None) -> ArmNoise:
+    n = ArmNoise()
+    for k, v in (d or {}).items():
+        if not hasattr(n, k):
+            raise ValueError(f"noise.{k}: unknown parameter; known: {list(vars(n))}")
+        setattr(n, k, float(v))
+    return n

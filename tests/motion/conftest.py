@@ -1,0 +1,110 @@
+"""Fixtures of the motion tests: a fake UR controller process on its own loopback address, and a UrArm."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from cellctl.config import load_robot_profile
+from cellctl.config.robot import RobotConfig
+from fakes.ur.hooks import HookClient
+
+ROOT = Path(__file__).resolve().parents[2]
+_hosts = itertools.count(0)
+
+
+def _free_host() -> str:
+    """A loopback address whose RTDE port is free (tests in parallel each get their own)."""
+    base = 20 + (os.getpid() % 20) * 10
+    for _ in range(400):
+        n = base + next(_hosts)
+        host = f"127.0.{1 + (n // 250) % 200}.{n % 250 + 2}"
+        s = socket.socket()
+        try:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            s.bind((host, 30004))
+            return host
+        except OSError:
+            continue
+        finally:
+            s.close()
+    raise RuntimeError("no free loopback address for a fake controller")
+
+
+@dataclass
+class FakeUr:
+    host: str
+    profile: str
+    proc: subprocess.Popen
+    hooks: HookClient
+    log_path: Path
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+
+def start_fake(tmp_path: Path, profile: str = "ur10", extra: list[str] | None = None) -> FakeUr:
+    host = _free_host()
+    log_path = tmp_path / f"fake-ur-{host}.log"
+    logf = open(log_path, "wb")
+    proc = subprocess.Popen([sys.executable, "-m", "fakes.ur", "--host", host, "--profile", profile, *(extra or [])],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=logf)
+    deadline = time.monotonic() + 20.0
+    line = b""
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if line.startswith(b"fakes.ur ready") or proc.poll() is not None:
+            break
+    if not line.startswith(b"fakes.ur ready"):
+        proc.kill()
+        raise RuntimeError(f"fake controller did not start: {log_path.read_text(errors='replace')[-2000:]}")
+    return FakeUr(host, profile, proc, HookClient(host), log_path)
+
+
+def stop_fake(fake: FakeUr) -> None:
+    fake.hooks.close()
+    fake.proc.terminate()
+    try:
+        fake.proc.wait(5)
+    except subprocess.TimeoutExpired:
+        fake.proc.kill()
+        fake.proc.wait(5)
+
+
+@pytest.fixture(params=["ur10"])
+def fake_ur(request, tmp_path):
+    fake = start_fake(tmp_path, request.param)
+    try:
+        yield fake
+    finally:
+        stop_fake(fake)
+
+
+@pytest.fixture
+def fake_ur_factory(tmp_path):
+    started: list[FakeUr] = []
+
+    def make(profile: str = "ur10", extra: list[str] | None = None) -> FakeUr:
+        f = start_fake(tmp_path, profile, extra)
+        started.append(f)
+        return f
+
+    try:
+        yield make
+    finally:
+        for f in started:
+            stop_fake(f)
+
+
+def robot_config(fake: FakeUr, **overrides) -> RobotConfig:
+    cfg = RobotConfig(profile=fake.profile, host=fake.host, **overrides)
+    cfg._spec = load_robot_profile(ROOT / "config" / "robots" / f"{fake.profile}.yaml")
+    return cfg
