@@ -110,10 +110,8 @@ class _UnavailableArm:
 def make_arm(cfg: CellConfig) -> Arm:
     """The real arm driver (``UrArm`` over ur_rtde) for the configured controller."""
     try:
-        from cellctl.drivers import arm as arm_module
-
-        ur_arm = getattr(arm_module, "UrArm")
-    except (ImportError, AttributeError) as exc:
+        from cellctl.drivers.ur_arm import UrArm as ur_arm
+    except ImportError as exc:
         return _UnavailableArm(f"the UR arm driver is not available ({exc})")
     try:
         return ur_arm(cfg.robot)

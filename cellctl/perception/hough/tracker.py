@@ -254,8 +254,15 @@ class HoughTracker:
         return float(A.max() / A.mean())
 
     # ------------------------------------------------------------------------------------------
-    def set_motion(self, twist: ArrayLike, depth_m: float | None = None) -> None:
-        """Camera twist [vx, vy, vz, ωx, ωy, ωz] in C (m/s, rad/s), valid from the current period on."""
+    def set_motion(self, twist: ArrayLike, depth_m: float | None = None, t_us: int | None = None) -> None:
+        """Camera twist [vx, vy, vz, ωx, ωy, ωz] in C (m/s, rad/s) and depth Z valid from ``t_us`` on.
+
+        With ``t_us`` the prediction steps due up to t_us are run first with the previous twist, so that
+        each period is shifted by the motion that held during it; the new twist then applies from the
+        period that contains t_us.  Without ``t_us`` it applies to the current period.
+        """
+        if t_us is not None:
+            self.advance(int(t_us))
         tw = np.asarray(twist, dtype=float).reshape(-1)
         if tw.shape != (6,) or not np.all(np.isfinite(tw)):
             raise ValueError(f"HoughTracker.set_motion: twist must be 6 finite numbers [v, w], got {twist!r}")

@@ -1,0 +1,133 @@
+"""The daemon (and the fake UR controller) as subprocesses, with a notify socket the test reads."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from cellctl.client import OperatorClient, Unreachable
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def write_config(tmp: Path, *, host: str = "127.0.0.2", api: dict[str, Any] | None = None,
+                 connect_timeout_s: float = 2.0, name: str = "cell.yaml") -> Path:
+    """A cell config for the daemon under test: temp journal and socket, the repo's robot profile."""
+    cfg = {
+        "robot": {"profile": str(REPO / "config" / "robots" / "ur10.yaml"), "host": host,
+                  "connect_timeout_s": connect_timeout_s},
+        "hand_eye": {"E_T_C": {"translation": [0.0, -0.08, 0.12]}, "E_T_S": {"translation": [0.0, 0.0, 0.25]},
+                     "E_T_D": {"translation": [0.0085, 0.0, 0.25]}},
+        "journal": {"path": str(tmp / "journal.sqlite")},
+        "api": {"socket_path": str(tmp / "cellctl.sock"), **(api or {})},
+        "logging": {"level": "info", "format": "json"},
+    }
+    path = tmp / name
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+class NotifySocket:
+    """A datagram socket standing in for systemd's ``$NOTIFY_SOCKET``."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.sock.bind(str(path))
+        self.messages: list[dict[str, str]] = []
+
+    def drain(self, timeout: float = 0.0) -> list[dict[str, str]]:
+        self.sock.settimeout(timeout if timeout > 0 else 0.001)
+        try:
+            while True:
+                data = self.sock.recv(65536).decode()
+                self.messages.append(dict(line.split("=", 1) for line in data.split("\n") if "=" in line))
+                self.sock.settimeout(0.001)
+        except (socket.timeout, BlockingIOError):
+            pass
+        return self.messages
+
+    def wait_for(self, key: str, value: str | None = None, timeout: float = 10.0) -> dict[str, str]:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for m in self.drain(0.05):
+                if key in m and (value is None or m[key] == value):
+                    return m
+        raise AssertionError(f"no {key}={value} on the notify socket within {timeout} s; got {self.messages}")
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class DaemonProcess:
+    def __init__(self, config: Path, tmp: Path, env: dict[str, str] | None = None):
+        self.config = config
+        self.tmp = tmp
+        self.notify = NotifySocket(tmp / f"notify-{time.monotonic_ns()}.sock")
+        self.log_path = tmp / "daemon.log"
+        self.socket = str(yaml.safe_load(config.read_text())["api"]["socket_path"])
+        full_env = {**os.environ, "NOTIFY_SOCKET": str(self.notify.path), "PYTHONUNBUFFERED": "1", **(env or {})}
+        self._log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen([sys.executable, "-m", "cellctl.cli", "daemon", "--config", str(config)],
+                                     cwd=REPO, env=full_env, stdout=self._log, stderr=subprocess.STDOUT)
+
+    def wait_ready(self, timeout: float = 20.0) -> None:
+        try:
+            self.notify.wait_for("READY", "1", timeout)
+        except AssertionError:
+            raise AssertionError(f"daemon not ready; log:\n{self.log()}") from None
+
+    def client(self, timeout: float = 10.0) -> OperatorClient:
+        c = OperatorClient(self.socket, timeout=timeout)
+        c.connect()
+        return c
+
+    def call(self, method: str, params: dict[str, Any] | None = None) -> Any:
+        with self.client() as c:
+            return c.call(method, params)
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+    def terminate(self, timeout: float = 15.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            return self.proc.wait(timeout)
+        finally:
+            self.kill()
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+        self._log.close()
+        self.notify.close()
+
+
+def cli(*args: str, timeout: float = 30.0, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "cellctl.cli", *args], cwd=REPO, capture_output=True, text=True,
+                          timeout=timeout, env={**os.environ, **(env or {})})
+
+
+def wait_status(d: DaemonProcess, pred: Any, timeout: float = 10.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    last: dict[str, Any] = {}
+    while time.monotonic() < deadline:
+        try:
+            last = d.call("status")
+        except Unreachable:
+            last = {}
+        if last and pred(last):
+            return last
+        time.sleep(0.02)
+    raise AssertionError(f"status condition not reached in {timeout} s; last state={last.get('state')} "
+                         f"reason={last.get('reason')}\n{d.log()[-3000:]}")

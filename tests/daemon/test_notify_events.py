@@ -1,0 +1,60 @@
+"""sd_notify datagrams on a test socket, and the watchers' bounded queues."""
+
+from __future__ import annotations
+
+import os
+import socket
+
+from cellctl.fsm.events import EventBus
+from cellctl.notify import SdNotifier, watchdog_interval
+
+
+def test_notifier_sends_newline_separated_assignments(tmp_path):
+    path = str(tmp_path / "notify.sock")
+    rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    rx.bind(path)
+    rx.settimeout(2.0)
+    n = SdNotifier({"NOTIFY_SOCKET": path})
+    assert n.ready("idle")
+    assert rx.recv(4096) == b"READY=1\nSTATUS=idle"
+    assert n.stopping("stopping from job.moving")
+    assert rx.recv(4096) == b"STOPPING=1\nSTATUS=stopping from job.moving"
+    n.close()
+    rx.close()
+
+
+def test_notifier_abstract_namespace():
+    name = f"cellctl-test-{os.getpid()}"
+    rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    rx.bind("\0" + name)
+    rx.settimeout(2.0)
+    n = SdNotifier({"NOTIFY_SOCKET": "@" + name})
+    assert n.watchdog()
+    assert rx.recv(4096) == b"WATCHDOG=1"
+    rx.close()
+
+
+def test_without_notify_socket_nothing_is_sent():
+    assert not SdNotifier({}).ready("idle")
+
+
+def test_watchdog_interval_honours_pid():
+    assert watchdog_interval({"WATCHDOG_USEC": "2000000"}) == 1.0
+    assert watchdog_interval({"WATCHDOG_USEC": "2000000", "WATCHDOG_PID": str(os.getpid())}) == 1.0
+    assert watchdog_interval({"WATCHDOG_USEC": "2000000", "WATCHDOG_PID": "1"}) is None
+    assert watchdog_interval({}) is None
+
+
+async def test_a_slow_watcher_is_told_what_it_missed():
+    bus = EventBus()
+    slow = bus.subscribe(maxsize=4)
+    fast = bus.subscribe(maxsize=1000)
+    for i in range(20):
+        bus.publish("progress", i=i)  # never blocks, whatever the watchers do
+    got = [await slow.get() for _ in range(4)]
+    assert [g.data["i"] for g in got] == [0, 1, 2, 3]
+    gap = await slow.get()
+    assert gap.kind == "missed" and gap.data["count"] == 16
+    bus.publish("progress", i=20)
+    assert (await slow.get()).data["i"] == 20
+    assert [(await fast.get()).data["i"] for _ in range(20)] == list(range(20))
