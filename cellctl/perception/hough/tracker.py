@@ -91,9 +91,9 @@ class HoughConfig:
     warp_events: bool = True             # carry events to t_H with the predicted image velocity
     event_latency_us: float = 0.0        # events describe the scene this long before their stamp
     recentre_cells: int = 1              # re-centre the window when the track is this many cells off
-    covariance_floor_px: float = 0.02
-    refine_buffer: int = 4096            # recent voting events kept for the sub-pixel refinement (0: off)
-    refine_iterations: int = 5
+    covariance_floor_px: float = 0.05
+    refine_buffer: int = 2048            # recent voting events kept for the sub-pixel refinement (0: off)
+    refine_iterations: int = 3
 
     def __post_init__(self) -> None:
         checks = {
@@ -207,7 +207,7 @@ class HoughTracker:
         self._pix_last = np.zeros((int(h_px) + 16, int(w_px) + 16), dtype=np.int64)
         self._pix_count = np.zeros((int(h_px) + 16, int(w_px) + 16))
         self._buf = np.zeros((4, int(c.refine_buffer)))
-        self._refine_out = np.zeros(15)
+        self._infer_out = np.zeros(15)
         self._motion = np.zeros(K.N_MOTION)
         self._motion[K.M_Z] = depth_m
         self._cfg = np.zeros(K.N_CONFIG)
@@ -327,70 +327,12 @@ class HoughTracker:
         """Inference (eq. 19 + sub-cell refinement, confidence, covariance) at t_us (default: the last
         event), extrapolated from t_H with the current image velocity.  Does not change the state."""
         c = self.config
-        A = self._A
-        nr, nb, na = A.shape
-        ncell = A.size
-        sel = c.select_sigma_lost_px if self._si[K.LOST] else c.select_sigma_px
-        r_exp = 0.5 * (self.intrinsics.fx + self.intrinsics.fy) * 0.5 * c.hole_diameter_m / self._motion[K.M_Z]
-        k, j, i = K.select_peak(A, self._st[K.A0], self._st[K.B0], self._st[K.R0], c.bin_px, c.radius_bin_px,
-                                self._st[K.TRACK_A], self._st[K.TRACK_B], sel, r_exp, c.radius_prior_sigma_px)
-        mean = 1.0 / ncell
-        rel = A[k, j, i] / mean
-        conf = float(np.clip((rel - 1.0) / (self._cfg[K.C_IDEAL] - 1.0), 0.0, 1.0))
-        # quadratic fit on the 3×3×3 neighbourhood (stencil kept inside the window)
-        kc, jc, ic = min(max(k, 1), nr - 2) if nr >= 3 else k, min(max(j, 1), nb - 2), min(max(i, 1), na - 2)
-        if nr >= 3:
-            block = A[kc - 1:kc + 2, jc - 1:jc + 2, ic - 1:ic + 2].reshape(-1)
-            p = _QFIT @ block
-            g = np.array([p[1], p[2], p[3]])  # (i, j, k) order: x = di, y = dj, z = dk
-            Q = np.array([[2 * p[4], p[7], p[8]], [p[7], 2 * p[5], p[9]], [p[8], p[9], 2 * p[6]]])
-            origin = np.array([ic, jc, kc], dtype=float)
-        else:  # a single radius slice: fit (i, j) only
-            block = A[k, jc - 1:jc + 2, ic - 1:ic + 2]
-            gi = 0.5 * (block[1, 2] - block[1, 0])
-            gj = 0.5 * (block[2, 1] - block[0, 1])
-            qii = block[1, 2] - 2 * block[1, 1] + block[1, 0]
-            qjj = block[2, 1] - 2 * block[1, 1] + block[0, 1]
-            qij = 0.25 * (block[2, 2] - block[2, 0] - block[0, 2] + block[0, 0])
-            g = np.array([gi, gj, 0.0])
-            Q = np.array([[qii, qij, 0.0], [qij, qjj, 0.0], [0.0, 0.0, -1.0]])
-            origin = np.array([ic, jc, k], dtype=float)
-        ok = bool(np.all(np.linalg.eigvalsh(Q) < 0))
-        if ok:
-            delta = -np.linalg.solve(Q, g)
-            ok = bool(np.all(np.abs(delta + origin - np.array([i, j, k])) <= 1.0))
-        if not ok:
-            delta = np.zeros(3)
-            origin = np.array([i, j, k], dtype=float)
-        pos = origin + delta  # fractional (i, j, k)
-        a = self._st[K.A0] + pos[0] * c.bin_px
-        b = self._st[K.B0] + pos[1] * c.bin_px
-        r = self._st[K.R0] + pos[2] * c.radius_bin_px
-        refined = False
         n_valid = min(int(self._si[K.BUF_POS]), self._buf.shape[1])
-        if n_valid >= 8:
-            out = self._refine_out
-            K.refine_circle(self._buf, n_valid, self._st, a, b, r, c.vote_halfwidth_px,
-                            c.refine_iterations, out)
-            moved = np.hypot(out[0] - a, out[1] - b)
-            if out[14] > 0 and moved <= 2 * c.bin_px and abs(out[2] - r) <= 2 * c.radius_bin_px:
-                refined = True
-                a, b, r = float(out[0]), float(out[1]), float(out[2])
-                cov_refined = out[3:12].reshape(3, 3).copy()
-        # covariance (Laplace / sandwich, see module docstring), in (a, b, r) px²
-        scale = np.diag([c.bin_px, c.bin_px, c.radius_bin_px])
-        prior = self._st[K.PRIOR]
-        s2 = self._st[K.S2]
-        n_eff = (1.0 - prior) ** 2 / s2 if s2 > 0 else 0.0
-        n_sig = max(n_eff * max(conf, 0.05), 1.0)
-        f_pk = max(A[k, j, i] - mean, 1e-300)
-        if refined:
-            cov = cov_refined
-        elif ok:
-            cov = scale @ (np.linalg.inv(-Q) * 0.4 * f_pk / n_sig) @ scale
-        else:
-            cov = np.diag([c.window_half_px ** 2] * 2 + [c.radius_half_range_px ** 2 + c.radius_bin_px ** 2])
-        cov = cov + np.eye(3) * c.covariance_floor_px ** 2
+        out = self._infer_out
+        K.infer(self._A, self._st, self._si, self._cfg, self._motion, _QFIT, self._buf, n_valid,
+                c.refine_iterations, c.covariance_floor_px, out)
+        a, b, r, conf = float(out[0]), float(out[1]), float(out[2]), float(out[3])
+        cov = out[4:13].reshape(3, 3).copy()
         t = self._last_t if t_us is None else int(t_us)
         dt = (t - self._si[K.T_H]) * 1e-6
         a += self._st[K.UDOT] * dt
