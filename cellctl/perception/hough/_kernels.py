@@ -21,8 +21,9 @@ from numba import njit
 
 # --- float state -----------------------------------------------------------------------------------
 (A0, B0, R0, TOTAL, PRIOR, S2, TRACK_A, TRACK_B, TRACK_R, CONF, UDOT, VDOT, RDOT, PEAK_REL,
- CUM_U, CUM_V, CUM_R, LOG_G) = range(18)
-N_FLOAT_STATE = 18
+ CUM_U, CUM_V, CUM_R, LOG_G, VAR_A, VAR_B, VAR_R) = range(21)
+N_FLOAT_STATE = 21
+BLUR_LUMP = 0.1  # bins²: the blur of eq. 18 is applied once its accumulated variance reaches this
 # --- int state -------------------------------------------------------------------------------------
 T_H, LOST, N_VOTED, N_GATED, N_HOT, N_PERIODS, BUF_POS = range(7)
 N_INT_STATE = 7
@@ -128,22 +129,31 @@ def vote_event(A, a0, b0, r0, bin_, rbin, h, u, v, amount):
 
 @njit(cache=True)
 def _blur_axis(A, tmp, axis, w):
-    """One pass of the 3-tap kernel [w, 1 − 2w, w] along ``axis`` (variance 2w bins², w ≤ 0.25)."""
+    """One pass of the 3-tap kernel [w, 1 − 2w, w] along ``axis`` (variance 2w bins², w ≤ 0.25);
+    edges replicate."""
     nr, nb, na = A.shape
     c = 1.0 - 2.0 * w
-    for k in range(nr):
-        for j in range(nb):
-            for i in range(na):
-                if axis == 2:
+    if axis == 2:
+        for k in range(nr):
+            for j in range(nb):
+                for i in range(na):
                     lo = A[k, j, i - 1] if i > 0 else A[k, j, i]
                     hi = A[k, j, i + 1] if i < na - 1 else A[k, j, i]
-                elif axis == 1:
-                    lo = A[k, j - 1, i] if j > 0 else A[k, j, i]
-                    hi = A[k, j + 1, i] if j < nb - 1 else A[k, j, i]
-                else:
-                    lo = A[k - 1, j, i] if k > 0 else A[k, j, i]
-                    hi = A[k + 1, j, i] if k < nr - 1 else A[k, j, i]
-                tmp[k, j, i] = c * A[k, j, i] + w * (lo + hi)
+                    tmp[k, j, i] = c * A[k, j, i] + w * (lo + hi)
+    elif axis == 1:
+        for k in range(nr):
+            for j in range(nb):
+                jl = j - 1 if j > 0 else j
+                jh = j + 1 if j < nb - 1 else j
+                for i in range(na):
+                    tmp[k, j, i] = c * A[k, j, i] + w * (A[k, jl, i] + A[k, jh, i])
+    else:
+        for k in range(nr):
+            kl = k - 1 if k > 0 else k
+            kh = k + 1 if k < nr - 1 else k
+            for j in range(nb):
+                for i in range(na):
+                    tmp[k, j, i] = c * A[k, j, i] + w * (A[kl, j, i] + A[kh, j, i])
     A[:, :, :] = tmp
 
 
@@ -256,10 +266,16 @@ def predict(A, tmp, st, si, cfg, motion):
     st[CUM_V] += dv
     st[CUM_R] += dr
     qrel = cfg[C_Q_REL]
-    var_a = (cfg[C_Q_POS] * dt + (qrel * du) ** 2) / (bin_ * bin_)
-    var_b = (cfg[C_Q_POS] * dt + (qrel * dv) ** 2) / (bin_ * bin_)
-    var_r = (cfg[C_Q_R] * dt + (qrel * dr) ** 2) / (rbin * rbin)
-    gaussian_blur(A, tmp, var_a, var_b, var_r)
+    st[VAR_A] += (cfg[C_Q_POS] * dt + (qrel * du) ** 2) / (bin_ * bin_)
+    st[VAR_B] += (cfg[C_Q_POS] * dt + (qrel * dv) ** 2) / (bin_ * bin_)
+    st[VAR_R] += (cfg[C_Q_R] * dt + (qrel * dr) ** 2) / (rbin * rbin)
+    if st[VAR_A] >= BLUR_LUMP or st[VAR_B] >= BLUR_LUMP or st[VAR_R] >= BLUR_LUMP:
+        # Gaussians compose by adding variances: blurring in lumps of ≥ 0.1 bin² is the same model,
+        # applied when it becomes resolvable on the grid (and ~10× cheaper than every millisecond)
+        gaussian_blur(A, tmp, st[VAR_A], st[VAR_B], st[VAR_R])
+        st[VAR_A] = 0.0
+        st[VAR_B] = 0.0
+        st[VAR_R] = 0.0
     total = A.sum()
     ncell = nr * nb * na
     if total <= 0.0 or not np.isfinite(total):
@@ -411,7 +427,7 @@ def run_events(A, tmp, st, si, cfg, motion, xs, ys, ts, pix_last, pix_count, buf
                 buf[0, pos] = u - st[CUM_U]
                 buf[1, pos] = v - st[CUM_V]
                 buf[2, pos] = st[RDOT] * dt + st[CUM_R]
-                buf[3, pos] = math.log(w * omega) + st[LOG_G]
+                buf[3, pos] = math.log(omega) + st[LOG_G]  # log of the weight relative to w
                 si[BUF_POS] += 1
             st[LOG_G] += math.log1p(w * omega * m)
             if total > 1e200:
@@ -447,59 +463,86 @@ def refine_circle(buf, n_valid, st, a, b, r, h, iters, out):
     cv = st[CUM_V]
     cr = st[CUM_R]
     g_now = st[LOG_G]
+    px = np.empty(n_valid)
+    py = np.empty(n_valid)
+    dr = np.empty(n_valid)
+    ww = np.empty(n_valid)
+    m = 0
+    for e in range(n_valid):
+        lw = buf[3, e] - g_now
+        if lw < -7.0:
+            continue
+        px[m] = buf[0, e] + cu
+        py[m] = buf[1, e] + cv
+        dr[m] = buf[2, e] - cr
+        ww[m] = math.exp(lw)
+        m += 1
     ok = 0.0
     n_in = 0
     sw = 0.0
-    JtWJ = np.zeros((3, 3))
-    JtW2J = np.zeros((3, 3))
+    M = np.zeros((3, 3))
+    S = np.zeros((3, 3))
     for it in range(iters + 1):
-        JtWJ[:, :] = 0.0
-        JtW2J[:, :] = 0.0
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
+        m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+        s00 = s01 = s02 = s11 = s12 = s22 = 0.0
+        g0 = g1 = g2 = 0.0
         n_in = 0
         sw = 0.0
-        for e in range(n_valid):
-            lw = buf[3, e] - g_now
-            if lw < -14.0:
-                continue
-            wt = math.exp(lw)
-            px = buf[0, e] + cu
-            py = buf[1, e] + cv
-            rr = r + buf[2, e] - cr
-            dx = px - a
-            dy = py - b
+        last = it == iters
+        for e in range(m):
+            dx = px[e] - a
+            dy = py[e] - b
             dist = math.sqrt(dx * dx + dy * dy)
             if dist < 1e-9:
                 continue
-            res = dist - rr
+            res = dist - (r + dr[e])
             if abs(res) >= h:
                 continue
+            wt = ww[e]
             j0 = -dx / dist
             j1 = -dy / dist
-            j2 = -1.0
-            jj = (j0, j1, j2)
-            for p in range(3):
-                for q in range(3):
-                    JtWJ[p, q] += wt * jj[p] * jj[q]
-                    JtW2J[p, q] += wt * wt * res * res * jj[p] * jj[q]
+            m00 += wt * j0 * j0
+            m01 += wt * j0 * j1
+            m02 -= wt * j0
+            m11 += wt * j1 * j1
+            m12 -= wt * j1
+            m22 += wt
             g0 += wt * j0 * res
             g1 += wt * j1 * res
-            g2 += wt * j2 * res
+            g2 -= wt * res
+            if last:
+                q = wt * wt * res * res
+                s00 += q * j0 * j0
+                s01 += q * j0 * j1
+                s02 -= q * j0
+                s11 += q * j1 * j1
+                s12 -= q * j1
+                s22 += q
             n_in += 1
             sw += wt
         if n_in < 8:
             ok = 0.0
             break
-        det = np.linalg.det(JtWJ)
+        M[0, 0] = m00
+        M[0, 1] = M[1, 0] = m01
+        M[0, 2] = M[2, 0] = m02
+        M[1, 1] = m11
+        M[1, 2] = M[2, 1] = m12
+        M[2, 2] = m22
+        det = np.linalg.det(M)
         if not (abs(det) > 1e-12 * sw * sw * sw):
             ok = 0.0
             break
-        if it == iters:
+        if last:
+            S[0, 0] = s00
+            S[0, 1] = S[1, 0] = s01
+            S[0, 2] = S[2, 0] = s02
+            S[1, 1] = s11
+            S[1, 2] = S[2, 1] = s12
+            S[2, 2] = s22
             ok = 1.0
             break
-        step = np.linalg.solve(JtWJ, np.array([g0, g1, g2]))
+        step = np.linalg.solve(M, np.array([g0, g1, g2]))
         a -= step[0]
         b -= step[1]
         r -= step[2]
@@ -507,11 +550,107 @@ def refine_circle(buf, n_valid, st, a, b, r, h, iters, out):
     out[1] = b
     out[2] = r
     if ok > 0.0:
-        inv = np.linalg.inv(JtWJ)
-        cov = inv @ JtW2J @ inv
+        inv = np.linalg.inv(M)
+        cov = inv @ S @ inv
         for p in range(3):
             for q in range(3):
                 out[3 + 3 * p + q] = cov[p, q]
     out[12] = sw
     out[13] = n_in
     out[14] = ok
+
+
+@njit(cache=True)
+def infer(A, st, si, cfg, motion, qfit, buf, n_valid, iters, floor_px, out):
+    """Inference at t_H (eq. 19 and what the paper lacks), all in one call.
+
+    Peak: :func:`select_peak`.  Sub-cell: least-squares quadratic over the 3×3×3 neighbourhood (stencil
+    kept inside the window; ``qfit`` is the 10×27 pseudo-inverse of its design matrix), then
+    :func:`refine_circle` on the buffered events when it converges nearby.  Confidence:
+    (H̄_peak·N − 1)/(ρ_ideal − 1) clipped to [0, 1].  Covariance: the refinement's sandwich estimate, or
+    else the Laplace estimate (−Q)⁻¹·0.4·F_peak/n_eff, plus floor².
+    out ← [a, b, r, confidence, C (9), refined, fitted].
+    """
+    nr, nb, na = A.shape
+    bin_ = cfg[C_BIN]
+    rbin = cfg[C_RBIN]
+    ncell = nr * nb * na
+    sel = cfg[C_SEL_LOST_PX] if si[LOST] == 1 else cfg[C_SEL_PX]
+    r_exp = 0.5 * (cfg[C_FX] + cfg[C_FY]) * cfg[C_HOLE_R_M] / motion[M_Z]
+    k, j, i = select_peak(A, st[A0], st[B0], st[R0], bin_, rbin, st[TRACK_A], st[TRACK_B], sel, r_exp,
+                          cfg[C_R_SIGMA])
+    mean = 1.0 / ncell
+    rel = A[k, j, i] / mean
+    conf = min(max((rel - 1.0) / (cfg[C_IDEAL] - 1.0), 0.0), 1.0)
+    ic = min(max(i, 1), na - 2)
+    jc = min(max(j, 1), nb - 2)
+    fitted = False
+    pos = np.array([float(i), float(j), float(k)])
+    Q = np.zeros((3, 3))
+    if nr >= 3:
+        kc = min(max(k, 1), nr - 2)
+        block = np.empty(27)
+        n = 0
+        for dk in range(-1, 2):
+            for dj in range(-1, 2):
+                for di in range(-1, 2):
+                    block[n] = A[kc + dk, jc + dj, ic + di]
+                    n += 1
+        p = qfit @ block
+        g = np.array([p[1], p[2], p[3]])
+        Q[0, 0] = 2 * p[4]
+        Q[1, 1] = 2 * p[5]
+        Q[2, 2] = 2 * p[6]
+        Q[0, 1] = Q[1, 0] = p[7]
+        Q[0, 2] = Q[2, 0] = p[8]
+        Q[1, 2] = Q[2, 1] = p[9]
+        ev = np.linalg.eigvalsh(Q)
+        if ev.max() < 0.0:
+            delta = -np.linalg.solve(Q, g)
+            cand = np.array([ic + delta[0], jc + delta[1], kc + delta[2]])
+            if abs(cand[0] - i) <= 1.0 and abs(cand[1] - j) <= 1.0 and abs(cand[2] - k) <= 1.0:
+                pos = cand
+                fitted = True
+    a = st[A0] + pos[0] * bin_
+    b = st[B0] + pos[1] * bin_
+    r = st[R0] + pos[2] * rbin
+    cov = np.zeros((3, 3))
+    refined = False
+    h = cfg[C_H]
+    if n_valid >= 8:
+        rout = np.zeros(15)
+        refine_circle(buf, n_valid, st, a, b, r, h, iters, rout)
+        moved = math.hypot(rout[0] - a, rout[1] - b)
+        if rout[14] > 0.0 and moved <= 2.0 * bin_ and abs(rout[2] - r) <= 2.0 * rbin:
+            refined = True
+            a, b, r = rout[0], rout[1], rout[2]
+            for p_ in range(3):
+                for q_ in range(3):
+                    cov[p_, q_] = rout[3 + 3 * p_ + q_]
+    if not refined:
+        if fitted:
+            s2 = st[S2]
+            n_eff = (1.0 - st[PRIOR]) ** 2 / s2 if s2 > 0.0 else 0.0
+            n_sig = max(n_eff * max(conf, 0.05), 1.0)
+            f_pk = max(A[k, j, i] - mean, 1e-300)
+            Qi = np.linalg.inv(-Q)
+            sc = np.array([bin_, bin_, rbin])
+            for p_ in range(3):
+                for q_ in range(3):
+                    cov[p_, q_] = sc[p_] * Qi[p_, q_] * sc[q_] * 0.4 * f_pk / n_sig
+        else:
+            half = 0.5 * (na - 1) * bin_
+            cov[0, 0] = half * half
+            cov[1, 1] = half * half
+            cov[2, 2] = (0.5 * (nr - 1) * rbin) ** 2 + rbin * rbin
+    for p_ in range(3):
+        cov[p_, p_] += floor_px * floor_px
+    out[0] = a
+    out[1] = b
+    out[2] = r
+    out[3] = conf
+    for p_ in range(3):
+        for q_ in range(3):
+            out[4 + 3 * p_ + q_] = cov[p_, q_]
+    out[13] = 1.0 if refined else 0.0
+    out[14] = 1.0 if fitted else 0.0

@@ -92,8 +92,8 @@ class HoughConfig:
     event_latency_us: float = 0.0        # events describe the scene this long before their stamp
     recentre_cells: int = 1              # re-centre the window when the track is this many cells off
     covariance_floor_px: float = 0.05
-    refine_buffer: int = 2048            # recent voting events kept for the sub-pixel refinement (0: off)
-    refine_iterations: int = 3
+    refine_buffer: int = 1024            # recent voting events kept for the sub-pixel refinement (0: off)
+    refine_iterations: int = 2
 
     def __post_init__(self) -> None:
         checks = {
