@@ -374,7 +374,8 @@ class DvEventCamera:
                    "buffer_events": self.worker_buffer_events}
         self._proc = ctx.Process(target=_worker_main, args=(link, tx, self._stop, options), daemon=True,
                                  name=f"cellctl-camera-{self.link.kind}")
-        self._proc.start()
+        # spawning takes tens of ms on a loaded machine: not on the loop
+        await asyncio.get_running_loop().run_in_executor(None, self._proc.start)
         tx.close()
         self._conn = rx
         self._thread = threading.Thread(target=self._reader_thread, daemon=True, name="camera-rx")

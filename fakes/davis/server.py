@@ -29,7 +29,7 @@ from .simulator import EVENT_DTYPE, EventSimulator
 from .wire import StreamInfo, event_packet, header_bytes
 
 __all__ = ["EventSource", "RecordingSource", "LiveSimulatorSource", "DvStreamServer", "ServerStats",
-           "synthetic_events"]
+           "ServerProcess", "synthetic_events"]
 
 MAX_PACKET_EVENTS = 10_000
 
@@ -91,6 +91,7 @@ class ServerStats:
     bytes_sent: int = 0
     send_errors: int = 0
     max_lag_s: float = 0.0  # how far the sender fell behind its packet schedule
+    flood_events: int = 0
     per_client_events: list[int] = field(default_factory=list)
 
 
@@ -128,6 +129,7 @@ class DvStreamServer:
         self._frozen = threading.Event()
         self._inject: list[bytes] = []
         self._flood: tuple[float, float, int] | None = None  # rate, until (monotonic), seed
+        self._flood_base: NDArray | None = None
         self._threads: list[threading.Thread] = []
         self.start_monotonic: float | None = None  # host time of elapsed 0 (first client, or start)
         self.first_client = threading.Event()
@@ -274,10 +276,14 @@ class DvStreamServer:
                 rate, until, seed = self._flood
                 if now >= until:
                     self._flood = None
+                    self._flood_base = None
                 else:
-                    n = int(rate * self.packet_interval_s)
-                    fl = synthetic_events(rate, self.packet_interval_s, self._last_ts, self.resolution, seed + k)
-                    parts.append(fl[:n])
+                    if self._flood_base is None:
+                        self._flood_base = synthetic_events(rate, self.packet_interval_s, 0, self.resolution, seed)
+                    fl = self._flood_base.copy()
+                    fl["timestamp"] += self._last_ts + 1
+                    parts.append(fl)
+                    self.stats.flood_events += len(fl)
             ev = parts[0] if len(parts) == 1 else (np.sort(np.concatenate(parts), order="timestamp")
                                                    if parts else np.zeros(0, EVENT_DTYPE))
             if len(ev) == 0:
@@ -287,3 +293,127 @@ class DvStreamServer:
             self._broadcast(data, len(ev))
         with self._lock:
             self.stats.per_client_events = [c.events for c in self._clients]
+
+
+# ------------------------------------------------------------------------------------ in a process
+
+
+def _server_main(conn, source_spec, server_kw) -> None:  # pragma: no cover - runs in a child
+    source = _make_source(source_spec)
+    srv = DvStreamServer(source, **server_kw).start()
+    conn.send(("port", srv.port))
+    try:
+        while True:
+            name, args = conn.recv()
+            if name == "stop":
+                break
+            if name == "stats":
+                from dataclasses import asdict
+
+                conn.send(asdict(srv.stats))
+            elif name == "start_monotonic":
+                conn.send(srv.start_monotonic)
+            elif name == "client_count":
+                conn.send(srv.client_count)
+            else:
+                conn.send(getattr(srv, name)(*args))
+    except (EOFError, OSError):
+        pass
+    finally:
+        srv.stop()
+    try:
+        conn.send(None)
+    except (OSError, ValueError):
+        pass
+
+
+def _make_source(spec):
+    if spec is None:
+        return None
+    kind = spec[0]
+    if kind == "synthetic":
+        _, rate, duration, t0_us, seed = spec
+        return RecordingSource(synthetic_events(rate, duration, t0_us, seed=seed))
+    if kind == "events":
+        _, events, t0_us = spec
+        return RecordingSource(events, t0_us=t0_us)
+    raise ValueError(f"unknown event source spec {kind!r}")
+
+
+class ServerProcess:
+    """A :class:`DvStreamServer` in its own process (as a real camera is: no GIL shared with the daemon).
+
+    ``source``: ``None``, ``("synthetic", rate_hz, duration_s, t0_us, seed)`` or
+    ``("events", array, t0_us)``.  The hooks are forwarded to the child.
+    """
+
+    def __init__(self, source=None, start_timeout_s: float = 30.0, **server_kw) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(target=_server_main, args=(child, source, server_kw), daemon=True,
+                                 name="fake-davis-server")
+        self._proc.start()
+        child.close()
+        if not self._conn.poll(start_timeout_s):
+            self._proc.kill()
+            raise TimeoutError(f"fake DAVIS server process did not start within {start_timeout_s} s")
+        _, self.port = self._conn.recv()
+        self.host = "127.0.0.1"
+
+    def _call(self, name: str, *args):
+        self._conn.send((name, args))
+        if not self._conn.poll(10.0):
+            raise TimeoutError(f"fake DAVIS server did not answer {name!r}")
+        return self._conn.recv()
+
+    def freeze(self, frozen: bool = True) -> None:
+        self._call("freeze", frozen)
+
+    def drop_connections(self) -> None:
+        self._call("drop_connections")
+
+    def flood(self, rate_hz: float = 12e6, duration_s: float = 1.0, seed: int = 7) -> None:
+        self._call("flood", rate_hz, duration_s, seed)
+
+    def send_garbage(self, n_bytes: int = 4096, seed: int = 3) -> None:
+        self._call("send_garbage", n_bytes, seed)
+
+    def send_out_of_order(self, n: int = 100) -> None:
+        self._call("send_out_of_order", n)
+
+    def send_out_of_range(self, n: int = 100) -> None:
+        self._call("send_out_of_range", n)
+
+    @property
+    def stats(self) -> ServerStats:
+        return ServerStats(**self._call("stats"))
+
+    @property
+    def start_monotonic(self) -> float | None:
+        return self._call("start_monotonic")
+
+    @property
+    def client_count(self) -> int:
+        return self._call("client_count")
+
+    def stop(self) -> None:
+        if self._proc is None:
+            return
+        try:
+            self._conn.send(("stop", ()))
+            self._conn.poll(5.0)
+        except (OSError, ValueError):
+            pass
+        self._proc.join(5.0)
+        if self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join(5.0)
+        self._proc = None
+
+    def __enter__(self) -> "ServerProcess":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
