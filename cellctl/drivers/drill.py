@@ -336,7 +336,6 @@ class ModbusDrillUnit:
         await self._set_control(CTRL_FAULT_RESET | CTRL_ENABLE)
         await self._set_control(CTRL_ENABLE)
         # two fresh polls: the reset has been processed by the unit
-        st = await self._wait(lambda s: True, 1.0, "poll")
         deadline = time.monotonic() + 1.0
         st = await self._next_status(deadline)
         st = await self._next_status(deadline)

@@ -254,6 +254,8 @@ class MandrelPhysics:
             else:
                 k = p.k_clamp
                 v_cmd = -p.clamp_gain * (d.force_target - s.clamp_force) / k
+                if d.force_target == 0 and s.clamp_force > 0:
+                    v_cmd = max(v_cmd, 0.001)  # release: off the blind side in finite time
                 v_cmd = max(-d.velocity_limit, min(d.velocity_limit, v_cmd))
         elif d.state == "QUICK_STOP_ACTIVE":
             if abs(s.v) < 1e-5:

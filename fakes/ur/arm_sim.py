@@ -265,7 +265,11 @@ class Servo(Motion):
     def __post_init__(self) -> None:
         self.kind, self.finished = "servoj", False
 
-    def retarget(self, q: np.ndarray, servo_time: float, lookahead: float, gain: float) -> None:
+    max_lag: float = 0.0  # largest |q − previous target| seen when a new target arrived (rad)
+
+    def retarget(self, q: np.ndarray, servo_time: float, lookahead: float, gain: float, q_now=None) -> None:
+        if q_now is not None and self.since_update > 0:
+            self.max_lag = max(self.max_lag, float(np.max(np.abs(q_now - self.target))))
         if self.since_update > 0:
             self.v_hat = (q - self.target) / max(self.since_update, 1e-4)
         self.target = q.copy()

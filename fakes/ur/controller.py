@@ -108,6 +108,7 @@ class Controller:
         self.messages: list[str] = []
         self.counters: dict[str, int] = {"cycles": 0, "commands": 0, "unimplemented": 0, "protective_stops": 0}
         self.last_cmd = 0
+        self.servo_lag_max = 0.0  # servoJ tracking: largest lag behind the previous setpoint (rad)
 
     # -- log ----------------------------------------------------------------------------------------------
     def note(self, message: str, level: int = logging.INFO) -> None:
@@ -377,7 +378,8 @@ class Controller:
             q = self._d(0, 6) if cmd == 11 else self._ik(pose_to_matrix(self._d(0, 6)) @ arm.tcp_inv)
             if not isinstance(arm.motion, Servo):
                 arm.start(Servo(target=arm.q.copy()))
-            arm.motion.retarget(q, self._d(8), self._d(9), self._d(10))
+            arm.motion.retarget(q, self._d(8), self._d(9), self._d(10), arm.q)
+            self.servo_lag_max = max(self.servo_lag_max, arm.motion.max_lag)
         elif cmd in (15, 16):
             arm.stop(self._d(0), linear=cmd == 15 and isinstance(arm.motion, SpeedL))
             self.busy = _Busy(cmd, arm.motion)
@@ -523,7 +525,7 @@ class Controller:
             "tcp_pose": arm.tcp_pose.tolist(), "force_true": arm.force_true.tolist(), "motion": arm.motion.kind,
             "force_mode": arm.force_mode is not None, "robot_mode": self.robot_mode, "safety_mode": self.safety_mode,
             "runtime_state": self.runtime_state, "program": self.program_name, "watchdog_hz": self.watchdog_hz,
-            "fault": arm.fault, "planes": [p.as_dict() for p in arm.planes], "counters": dict(self.counters),
+            "fault": arm.fault, "servo_lag_max_rad": self.servo_lag_max, "planes": [p.as_dict() for p in arm.planes], "counters": dict(self.counters),
             "messages": self.messages[-20:],
         }
 

@@ -532,6 +532,11 @@ class FakeUrServer:
                 core.arm.motion.finished = True
                 core.arm._update_kinematics()
             return None
+        if op == "reset_stats":
+            with self.lock:
+                core.servo_lag_max = 0.0
+                self.tick_stats.update({"late_cycles": 0, "max_lateness_s": 0.0})
+            return None
         if op == "force_limit":
             core.arm.force_limit = float(req["newtons"])
             return None

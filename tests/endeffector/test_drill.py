@@ -1,0 +1,186 @@
+"""The real drill driver (pymodbus over pyserial) against the fake unit on a pty."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import time
+
+import pytest
+from pymodbus.client import AsyncModbusSerialClient
+
+from cellctl.config.drill import DrillConfig
+from cellctl.drivers.base import CommandRefused, DeviceFault
+from cellctl.drivers.drill import DrillFault, ModbusDrillUnit
+
+from .conftest import await_until
+
+DEPTH, FEED, SPEED = 0.006, 0.005, 6000  # 6 mm from home through a 4 mm plate 1 mm away, 5 mm/s
+
+
+@pytest.fixture
+async def unit(drill_cfg):
+    u = ModbusDrillUnit(drill_cfg())
+    await u.connect()
+    await u.enable()
+    try:
+        yield u
+    finally:
+        await u.close()
+
+
+async def test_full_cycle_with_breakthrough_and_ground_truth(unit, drill_fake, world_file):
+    r = await unit.drill(DEPTH, FEED, SPEED)
+    assert r.breakthrough
+    # the tip starts 1 mm before the 4 mm plate: the chisel exits at 5 mm, the drop is seen a little later
+    assert 0.0050 <= r.breakthrough_depth_m <= 0.0058, r
+    assert r.depth_reached_m == pytest.approx(DEPTH, abs=2e-5)
+    assert 50 < r.peak_thrust_n < 300 and 2 < r.peak_current_a < 12, r
+    assert r.feed_s == pytest.approx(DEPTH / FEED, rel=0.15)
+    st = unit.status()
+    assert st.safe and not st.fault and st.speed_rpm == 0
+    fake = drill_fake.hooks("status")
+    assert fake["rpm"] == 0 and fake["feed_pos_m"] == 0 and fake["fault"] == 0
+    # ground truth: where the hole was really drilled (the drill axis over the +x nutplate position)
+    rec = drill_fake.hooks("drilled")
+    assert len(rec) == 1 and rec[0]["nutplate"] == "+x" and rec[0]["error_m"] < 1e-9
+    lines = [json.loads(x) for x in (world_file.parent / "drilled.jsonl").read_text().splitlines()]
+    assert lines == rec
+
+
+async def test_ground_truth_records_the_real_position_error(unit, drill_fake):
+    drill_fake.hooks("place_drill", hole=1, side=-1, error_m=[0.00004, -0.00003])
+    await unit.drill(DEPTH, FEED, SPEED)
+    rec = drill_fake.hooks("drilled")[-1]
+    assert rec["ref_hole"] == 1 and rec["nutplate"] == "-x"
+    assert rec["error_m"] == pytest.approx(5e-5, abs=1e-9)
+    assert (rec["error_x_m"], rec["error_y_m"]) == pytest.approx((4e-5, -3e-5), abs=1e-9)
+
+
+async def test_blind_hole_has_no_breakthrough(unit):
+    r = await unit.drill(0.003, FEED, SPEED)  # 2 mm into the 4 mm plate
+    assert not r.breakthrough and r.breakthrough_depth_m is None
+    assert r.peak_thrust_n > 50
+
+
+async def test_stall_is_seen_within_50ms_and_ends_in_the_safe_state(unit, drill_fake):
+    task = asyncio.create_task(unit.drill(DEPTH, FEED, SPEED))
+    await await_until(lambda: drill_fake.hooks("status")["feed_pos_m"] > 0.002, 5, "feed in the material")
+    t_stall = drill_fake.hooks("stall", on=True)
+    with pytest.raises(DrillFault, match="stall"):
+        await task
+    assert unit.fault_seen_at - t_stall < 0.050
+    st = unit.status()
+    assert st.safe, st
+    fake = drill_fake.hooks("status")
+    assert fake["rpm"] == 0 and fake["feed_pos_m"] == 0
+
+
+async def test_feed_too_fast_for_titanium_is_an_overcurrent_stall(unit, drill_fake):
+    drill_fake.hooks("set_material", name="ti6al4v")
+    with pytest.raises(DrillFault, match="current"):
+        await unit.drill(DEPTH, 0.007, SPEED)
+    assert unit.status().safe
+    # the same feed is fine in aluminium
+    drill_fake.hooks("set_material", name="al2024")
+    assert (await unit.drill(DEPTH, 0.007, SPEED)).breakthrough
+
+
+async def test_unit_fault_is_explained_and_reset_needs_the_cause_gone(unit, drill_fake):
+    drill_fake.hooks("estop", on=True)
+    await await_until(lambda: unit.status().fault, 1, "fault seen")
+    with pytest.raises(CommandRefused, match="emergency stop"):
+        await unit.drill(DEPTH, FEED, SPEED)
+    with pytest.raises(DrillFault, match="still present.*emergency stop"):
+        await unit.reset_fault()
+    drill_fake.hooks("estop", on=False)
+    await unit.reset_fault()
+    await unit.enable()
+    assert (await unit.drill(DEPTH, FEED, SPEED)).breakthrough
+
+
+async def test_killing_the_fake_is_detected_within_the_link_timeout(drill_cfg, drill_fake):
+    u = ModbusDrillUnit(drill_cfg(link_timeout_s=0.15))
+    await u.connect()
+    try:
+        t_kill = drill_fake.kill()
+        await await_until(lambda: u.health.fault, 2, "link fault")
+        dt = u.fault_seen_at - t_kill
+        assert dt <= 0.15 + 0.03, dt  # the watchdog checks every poll period
+        assert "no valid answer" in u.health.fault and not u.health.connected
+        with pytest.raises(DrillFault, match="link lost"):
+            await u.drill(DEPTH, FEED, SPEED)
+    finally:
+        await u.close()
+
+
+async def test_the_units_comm_timeout_stops_the_spindle_when_the_driver_goes_silent(drill_cfg, drill_fake):
+    u = ModbusDrillUnit(drill_cfg(comm_timeout_ms=200))
+    await u.connect()
+    await u.enable()
+    task = asyncio.create_task(u.drill(0.02, 0.002, SPEED))  # long and slow
+    try:
+        await await_until(lambda: drill_fake.hooks("status")["feed_pos_m"] > 0.002, 5, "feeding")
+        t_silent = time.monotonic()
+        await u.close(safe=False)  # the daemon dies: no stop, no more requests
+        s = await await_until(lambda: (lambda s: s if s["fault"] == 4 else None)(drill_fake.hooks("status")),
+                              1.0, "comm timeout fault")
+        ev = [e for e in drill_fake.hooks("events") if e["event"] == "fault"][-1]
+        # the last request went out at most one poll period (10 ms) before t_silent
+        assert ev["code"] == 4 and 0.2 - 0.011 <= ev["t"] - t_silent <= 0.2 + 0.05, ev["t"] - t_silent
+        await await_until(lambda: (lambda s: s["rpm"] == 0 and s["feed_pos_m"] == 0)(drill_fake.hooks("status")),
+                          2.0, "spindle stopped and feed home")
+    finally:
+        task.cancel()
+        with pytest.raises((asyncio.CancelledError, DeviceFault)):
+            await task
+
+
+async def test_garbage_and_bad_crc_frames_are_survived_and_counted(unit, drill_fake):
+    h = drill_fake.hooks
+    polls0, errs0 = unit.health.counters["polls"], unit.health.counters["poll_errors"]
+    h("line_noise", hexdata="0103000000070000")  # a read request with a wrong CRC: ignored by the slave
+    h("line_noise", hexdata="ff00ff")  # too short to be a frame
+    h("corrupt_responses", n=3)  # three answers with a bad CRC towards the driver
+    await await_until(lambda: h("status")["counters"]["corrupted_responses"] == 3, 2, "corrupted answers sent")
+    h("garbage_to_master", nbytes=9)  # random bytes before an answer
+    await await_until(lambda: h("status")["counters"]["garbage_sent"] == 9, 2, "garbage sent")
+    c = h("status")["counters"]
+    assert c["bad_crc"] == 1 and c["too_short"] == 1
+    await await_until(lambda: unit.health.counters["polls"] > polls0 + 20, 2, "polling goes on")
+    assert unit.health.counters["poll_errors"] >= errs0 + 1  # the driver counted what it had to drop
+    assert unit.health.fault is None and unit.health.connected
+    assert (await unit.drill(DEPTH, FEED, SPEED)).breakthrough
+
+
+async def test_bad_register_address_is_a_clear_error(drill_fake):
+    cfg = DrillConfig(port=drill_fake.info["pty"], registers={"holding": {"comm_timeout": 40}})
+    u = ModbusDrillUnit(cfg)
+    with pytest.raises(DeviceFault, match=r"exception 2 \(illegal data address\).*comm_timeout@40"):
+        await u.connect()
+    await u.close(safe=False)
+
+
+async def test_fake_speaks_modbus_exceptions(drill_fake):
+    """The fake itself, with a plain pymodbus client: exceptions 2, 3 and 4 where the map says."""
+    c = AsyncModbusSerialClient(drill_fake.info["pty"], baudrate=115200, timeout=0.2, retries=0)
+    assert await c.connect()
+    try:
+        assert (await c.read_input_registers(7, count=1, device_id=1)).exception_code == 2
+        assert (await c.read_holding_registers(0, count=7, device_id=1)).exception_code == 2
+        assert (await c.write_register(1, 20000, device_id=1)).exception_code == 3  # above max rpm
+        drill_fake.hooks("overtemp", on=True)
+        await await_until(lambda: drill_fake.hooks("status")["fault"] == 3, 1, "over-temperature fault")
+        assert (await c.write_register(1, 5000, device_id=1)).exception_code == 4  # write during FAULT
+        assert not (await c.write_register(0, 16, device_id=1)).isError()  # FAULT_RESET is accepted
+        hb = [(await c.read_input_registers(6, count=1, device_id=1)).registers[0] for _ in range(2)]
+        assert all(0 <= v <= 65535 for v in hb)
+    finally:
+        c.close()
+
+
+def test_config_rejects_a_comm_timeout_shorter_than_two_polls():
+    with pytest.raises(ValueError, match="comm_timeout_ms 15 must exceed two poll periods"):
+        DrillConfig(port="/dev/null", comm_timeout_ms=15, poll_period_s=0.01)
+    assert math.isclose(DrillConfig(port="/dev/null", comm_timeout_ms=0).poll_period_s, 0.01)
