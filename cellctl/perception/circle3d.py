@@ -39,7 +39,7 @@ class RimFit:
     sectors: int  # occupied angular sectors of the inliers (of 12)
     balance: float  # length of the mean unit vector from centre to inlier intersections (0: balanced)
     converged: bool
-    ring_contrast: float = np.inf  # ray density (per area) on the rim band / just outside it
+    ring_contrast: float = 0.0  # ray density (per area) on the rim band / just outside it (0: no room)
 
     @property
     def centre_std(self) -> Array:
@@ -140,8 +140,8 @@ def fit_rim_circle(centres: ArrayLike, directions: ArrayLike, centre0: ArrayLike
     mad = float(np.median(np.abs(res - np.median(res)))) * 1.4826
     band = 2.5 * max(scale, mad)
     r_out = abs(r) + 2.0 * band if outer_limit is None else min(abs(r) + 2.0 * band, outer_limit)
-    contrast = np.inf
-    if r_out > abs(r) + band:
+    contrast = 0.0  # no room outside the rim within the gate: the rays fill it, no ring shown
+    if r_out >= abs(r) + 1.5 * band:
         ring_n = np.count_nonzero(np.abs(res) < band)
         out_n = np.count_nonzero((rho >= abs(r) + band) & (rho < r_out))
         ring_area = np.pi * ((abs(r) + band) ** 2 - max(abs(r) - band, 0.0) ** 2)

@@ -25,14 +25,22 @@ class DltError(ValueError):
     """The observations do not determine a point (too few, parallel rays, point at infinity)."""
 
 
-def dlt_matrix(uv: ArrayLike, K: ArrayLike, C_T_B: ArrayLike) -> Array:
-    """The matrix ``A`` of eq. 11 for pixel observations ``uv`` (N, 2) seen from ``C_T_B`` (N, 4, 4)."""
+def dlt_matrix(uv: ArrayLike, K: ArrayLike, C_T_B: ArrayLike, normalize: bool = False) -> Array:
+    """The matrix ``A`` of eq. 11 for pixel observations ``uv`` (N, 2) seen from ``C_T_B`` (N, 4, 4).
+
+    ``normalize`` writes eq. 10 in normalised image coordinates ``K⁻¹ e`` (``[K⁻¹e]_x C_T_B``): the same
+    solution for exact data, but rows of comparable weight (in pixels the third row of ``[e]_x`` is
+    ~|u| times the others, which skews the least-squares solution — Hartley's normalisation argument).
+    """
     q = np.atleast_2d(np.asarray(uv, dtype=float))
     T = np.asarray(C_T_B, dtype=float).reshape(-1, 4, 4)
     Km = np.asarray(K, dtype=float)
     if q.shape[1] != 2 or T.shape[0] != q.shape[0]:
         raise DltError(f"DLT: {q.shape[0]} observations (N, 2) need as many poses (N, 4, 4); got {T.shape}")
     e = np.concatenate([q, np.ones((q.shape[0], 1))], axis=1)
+    if normalize:
+        e = e @ np.linalg.inv(Km).T
+        Km = np.eye(3)
     # [e]_x for all observations at once
     S = np.zeros((e.shape[0], 3, 3))
     S[:, 0, 1], S[:, 0, 2] = -e[:, 2], e[:, 1]
@@ -52,9 +60,10 @@ def _solve(A: Array, what: str) -> Array:
     return X[:3] / X[3]
 
 
-def triangulate(uv: ArrayLike, K: ArrayLike, C_T_B: ArrayLike) -> Array:
-    """Point in B from pixel observations and poses, eqs. 10–13 (SVD of A)."""
-    A = dlt_matrix(uv, K, C_T_B)
+def triangulate(uv: ArrayLike, K: ArrayLike, C_T_B: ArrayLike, normalize: bool = True) -> Array:
+    """Point in B from pixel observations and poses, eqs. 10–13 (SVD of A); ``normalize``: see
+    :func:`dlt_matrix` (``False`` is the paper's literal pixel form)."""
+    A = dlt_matrix(uv, K, C_T_B, normalize=normalize)
     if A.shape[0] < 6:
         raise DltError(f"DLT: at least 2 observations are needed, got {A.shape[0] // 3}")
     return _solve(A, "pixels")

@@ -47,8 +47,9 @@ class LocalizationError(RuntimeError):
 class LocalizationConfig:
     """Parameters of :func:`localize_workpiece` (SI units; timestamps in the events' own unit)."""
 
-    z_min: float = 0.25            # depth range of the coarse sweep along the mean view axis (m)
-    z_max: float = 1.0
+    z_min: float = 0.35            # volume of interest: depth range of the coarse sweep along the scan's
+                                   # mean view axis (m), around the planned standoff (0.5 m)
+    z_max: float = 0.8
     coarse_planes: int = 48
     coarse_events: int = 150_000   # events that vote into the coarse DSI (a subsample)
     coarse_scale: float = 0.5      # coarse DSI focal length / camera focal length
@@ -67,6 +68,7 @@ class LocalizationConfig:
     detect_events: int = 400_000   # events (a subsample) used to detect holes on a plate hypothesis
     detect_fit_events: int = 800   # rays per candidate in the detection fits
     plate_hypotheses: int = 3      # planes of the coarse sweep tried as the plate, nearest first
+    max_plate_tilt_deg: float = 50.0  # the plate's normal is within this of the scan's mean view axis
     min_hole_events: int = 40
     min_sectors: int = 9           # of 12 angular sectors around the centre that must hold rim rays
     max_balance: float = 0.35
@@ -206,7 +208,8 @@ def _plate_hypotheses(u: Array, v: Array, t: NDArray, track: PoseTrack, K: Array
     tol = float(np.clip(z_mid ** 2 * (dsi0.inv_z[0] - dsi0.inv_z[1]), 0.006, 0.03))
     planes = fit_planes_sequential(pts, threshold=tol, max_planes=cfg.plate_hypotheses,
                                    min_points=max(6, pts.shape[0] // 25), iterations=300,
-                                   weights=dens[dense])
+                                   weights=dens[dense], axis=view0.B_T_R[:3, 2],
+                                   max_angle_deg=cfg.max_plate_tilt_deg)
     if not planes:
         raise LocalizationError("coarse sweep: no plane among the dense voxels")
     C_scan = track.C.mean(axis=0)

@@ -68,11 +68,13 @@ def fit_plane_svd(points: ArrayLike, weights: ArrayLike | None = None) -> Plane:
 
 
 def fit_plane_ransac(points: ArrayLike, threshold: float, iterations: int = 200, seed: int = 0,
-                     weights: ArrayLike | None = None) -> Plane:
+                     weights: ArrayLike | None = None, axis: ArrayLike | None = None,
+                     max_angle_deg: float = 90.0) -> Plane:
     """RANSAC (3-point samples, inlier if ``|distance| < threshold`` m) then an SVD refit on the inliers.
 
-    The sample with the most inliers wins (ties: smaller inlier residual); the refit is iterated once
-    on the refit's own inliers.
+    The sample with the most inliers (or the largest inlier weight) wins (ties: smaller inlier
+    residual); the refit is iterated on the refit's own inliers.  With ``axis``, only planes whose
+    normal is within ``max_angle_deg`` of it (either sign) are considered.
     """
     P = np.atleast_2d(np.asarray(points, dtype=float))
     if P.ndim != 2 or P.shape[1] != 3:
@@ -95,13 +97,22 @@ def fit_plane_ransac(points: ArrayLike, threshold: float, iterations: int = 200,
     if not np.any(ok):
         raise PlaneFitError("plane fit: all points are collinear")
     nrm = nrm[ok] / ln[ok, None]
-    off = np.einsum("ij,ij->i", nrm, a[ok])
+    a_ok = a[ok]
+    if axis is not None:
+        ax = np.asarray(axis, dtype=float)
+        ax = ax / np.linalg.norm(ax)
+        in_cone = np.abs(nrm @ ax) >= np.cos(np.radians(max_angle_deg))
+        if not np.any(in_cone):
+            raise PlaneFitError(f"plane fit: no plane within {max_angle_deg} deg of the expected normal")
+        nrm, a_ok = nrm[in_cone], a_ok[in_cone]
+    off = np.einsum("ij,ij->i", nrm, a_ok)
     dist = np.abs(P @ nrm.T - off)  # (N, S)
     inl = dist < threshold
-    score = inl.sum(axis=0) - 1e-3 * np.where(inl, dist, 0).sum(axis=0) / threshold
+    w = None if weights is None else np.asarray(weights, dtype=float)
+    wv = np.ones(n_pts) if w is None else w
+    score = (wv[:, None] * inl).sum(axis=0) - 1e-3 * np.where(inl, dist, 0).sum(axis=0) / threshold
     best = int(np.argmax(score))
     mask = inl[:, best]
-    w = None if weights is None else np.asarray(weights, dtype=float)
     for _ in range(2):
         if mask.sum() < 3:
             break
@@ -118,8 +129,9 @@ def fit_plane_ransac(points: ArrayLike, threshold: float, iterations: int = 200,
 
 
 def fit_planes_sequential(points: ArrayLike, threshold: float, max_planes: int = 3, min_points: int = 10,
-                          iterations: int = 200, seed: int = 0,
-                          weights: ArrayLike | None = None) -> list[tuple[Plane, NDArray[np.int64]]]:
+                          iterations: int = 200, seed: int = 0, weights: ArrayLike | None = None,
+                          axis: ArrayLike | None = None,
+                          max_angle_deg: float = 90.0) -> list[tuple[Plane, NDArray[np.int64]]]:
     """Sequential RANSAC: the dominant plane, then the dominant plane of what is left, and so on.
 
     Returns ``(plane, indices of its inliers in points)`` for up to ``max_planes`` planes that each hold
@@ -133,7 +145,8 @@ def fit_planes_sequential(points: ArrayLike, threshold: float, max_planes: int =
         if left.size < max(3, min_points):
             break
         try:
-            pl = fit_plane_ransac(P[left], threshold, iterations, seed + k, None if w is None else w[left])
+            pl = fit_plane_ransac(P[left], threshold, iterations, seed + k, None if w is None else w[left],
+                                  axis=axis, max_angle_deg=max_angle_deg)
         except PlaneFitError:
             break
         if pl.inliers.sum() < min_points:
