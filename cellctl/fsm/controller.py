@@ -506,10 +506,19 @@ class CellController:
         target = np.asarray(q, dtype=float)
         scale = self.plan.job.velocity_scale if self.plan is not None else 0.5
         await self.arm.servo_to(target, velocity_scale=scale)
-        st = self.arm.state
+        st = await self._fresh_state(time.monotonic())
         err = None if st is None else float(np.max(np.abs(st.q - target)))
         return {"duration_s": round(time.monotonic() - t0, 4), "joint_error_rad": err,
                 "q": None if st is None else [round(float(v), 6) for v in st.q]}
+
+    async def _fresh_state(self, since: float, timeout: float = 1.0) -> ArmState | None:
+        """The first state received after ``since`` (the arrival), so the measured error is not stale."""
+        deadline = time.monotonic() + timeout
+        while True:
+            st = self.arm.state
+            if st is None or st.host_time >= since or time.monotonic() > deadline:
+                return st
+            await asyncio.sleep(0.002)
 
     async def _run_dwell(self, seconds: float) -> dict[str, Any]:
         t0 = time.monotonic()
@@ -520,7 +529,7 @@ class CellController:
         t0 = time.monotonic()
         target = np.asarray(self.settings.home_q, dtype=float)
         await self.arm.move_joints(target, self.settings.home_speed, self.settings.home_acceleration)
-        st = self.arm.state
+        st = await self._fresh_state(time.monotonic())
         return {"duration_s": round(time.monotonic() - t0, 4),
                 "joint_error_rad": None if st is None else float(np.max(np.abs(st.q - target)))}
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import random
 import signal
 import socket
 import subprocess
@@ -19,11 +20,13 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def write_config(tmp: Path, *, host: str = "127.0.0.2", api: dict[str, Any] | None = None,
-                 connect_timeout_s: float = 2.0, name: str = "cell.yaml") -> Path:
+                 connect_timeout_s: float = 2.0, name: str = "cell.yaml", state_timeout_s: float = 0.5) -> Path:
     """A cell config for the daemon under test: temp journal and socket, the repo's robot profile."""
     cfg = {
         "robot": {"profile": str(REPO / "config" / "robots" / "ur10.yaml"), "host": host,
-                  "connect_timeout_s": connect_timeout_s},
+                  "connect_timeout_s": connect_timeout_s,
+                  # 0.5 s, not the cell's 0.1 s: the test machine's 2 cores are shared by several suites
+                  "state_timeout_s": state_timeout_s},
         "hand_eye": {"E_T_C": {"translation": [0.0, -0.08, 0.12]}, "E_T_S": {"translation": [0.0, 0.0, 0.25]},
                      "E_T_D": {"translation": [0.0085, 0.0, 0.25]}},
         "journal": {"path": str(tmp / "journal.sqlite")},
@@ -131,3 +134,82 @@ def wait_status(d: DaemonProcess, pred: Any, timeout: float = 10.0) -> dict[str,
         time.sleep(0.02)
     raise AssertionError(f"status condition not reached in {timeout} s; last state={last.get('state')} "
                          f"reason={last.get('reason')}\n{d.log()[-3000:]}")
+
+
+def free_loopback_host() -> str:
+    """A 127.x.y.z address whose RTDE port is free (ur_rtde's ports are fixed; each fake gets an address)."""
+    rng = random.Random(os.getpid() ^ time.monotonic_ns())
+    for _ in range(200):
+        host = f"127.{rng.randint(1, 250)}.{rng.randint(1, 250)}.{rng.randint(2, 250)}"
+        s = socket.socket()
+        try:
+            s.bind((host, 30004))
+            return host
+        except OSError:
+            continue
+        finally:
+            s.close()
+    raise RuntimeError("no free loopback address for a fake controller")
+
+
+class FakeController:
+    """``python -m fakes.ur`` on its own loopback address, with its test hooks."""
+
+    def __init__(self, tmp: Path, profile: str = "ur10"):
+        from fakes.ur.hooks import HookClient
+
+        self.host = free_loopback_host()
+        self.log_path = tmp / f"fake-ur-{self.host}.log"
+        self._log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen([sys.executable, "-m", "fakes.ur", "--host", self.host, "--profile", profile],
+                                     cwd=REPO, stdout=subprocess.PIPE, stderr=self._log)
+        deadline = time.monotonic() + 20.0
+        line = b""
+        assert self.proc.stdout is not None
+        while time.monotonic() < deadline:
+            line = self.proc.stdout.readline()
+            if line.startswith(b"fakes.ur ready") or self.proc.poll() is not None:
+                break
+        if not line.startswith(b"fakes.ur ready"):
+            self.stop()
+            raise RuntimeError(f"fake controller did not start: {self.log_path.read_text(errors='replace')[-2000:]}")
+        self.hooks = HookClient(self.host)
+
+    def truth(self) -> dict[str, Any]:
+        return self.hooks.state()
+
+    def protective_stop(self) -> None:
+        self.hooks.call("protective_stop", reason="injected by the daemon test")
+
+    def unlock_protective_stop(self, timeout: float = 12.0) -> str:
+        """What an operator does at the pendant: the dashboard's 'unlock protective stop' (the fake, like a
+        real controller, refuses it for the first seconds after the stop)."""
+        import dashboard_client
+
+        deadline = time.monotonic() + timeout
+        d = dashboard_client.DashboardClient(self.host)
+        d.connect()
+        try:
+            while True:
+                d.unlockProtectiveStop()
+                if d.safetymode().lower().find("normal") >= 0:
+                    return "unlocked"
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"could not unlock the protective stop in {timeout} s")
+                time.sleep(0.25)
+        finally:
+            d.disconnect()
+
+    def stop(self) -> None:
+        try:
+            if getattr(self, "hooks", None) is not None:
+                self.hooks.close()
+        finally:
+            if self.proc.poll() is None:
+                self.proc.terminate()
+                try:
+                    self.proc.wait(5)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    self.proc.wait(5)
+            self._log.close()
