@@ -191,7 +191,10 @@ class FakeController:
         d.connect()
         try:
             while True:
-                d.unlockProtectiveStop()
+                try:
+                    d.unlockProtectiveStop()
+                except RuntimeError:
+                    pass  # "Cannot unlock protective stop until 5s after occurrence": try again
                 if d.safetymode().lower().find("normal") >= 0:
                     return "unlocked"
                 if time.monotonic() > deadline:

@@ -22,7 +22,7 @@ def job_file(tmp: Path, n: int = 3, delta: float = 0.15, dwell: float = 0.2, sca
     wps = []
     for i in range(n):
         q = list(HOME)
-        q[0] = round(delta * (i + 1) * (1 if i % 2 == 0 else -1), 4)
+        q[0] = round(delta * (1 if i % 2 == 0 else -1), 4)
         q[2] = round(HOME[2] - 0.1 * (i % 2), 4)
         wps.append({"joints": q})
     wps.append({"joints": HOME, "dwell_s": 0.0})
@@ -236,3 +236,4 @@ def test_sigterm_mid_job_gives_stopping_and_a_safe_stop(tmp_path):
         assert rec["steps"][-1]["outcome"] == "aborted"
     finally:
         fake.stop()
+
