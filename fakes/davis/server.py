@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import socket
 import threading
+from collections import deque
 import time
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -132,6 +133,7 @@ class DvStreamServer:
         self._flood_base: NDArray | None = None
         self._threads: list[threading.Thread] = []
         self.start_monotonic: float | None = None  # host time of elapsed 0 (first client, or start)
+        self.send_log: deque[tuple[int, float]] = deque(maxlen=200_000)  # (newest timestamp, sent at)
         self.first_client = threading.Event()
 
     # ---- lifecycle
@@ -249,6 +251,8 @@ class DvStreamServer:
             self.stats.packets_sent += 1
             self.stats.events_sent += n_events
             self.stats.bytes_sent += len(data)
+            if n_events:
+                self.send_log.append((self._last_ts, time.monotonic()))
 
     def _send_loop(self) -> None:
         if self.wait_for_client:
@@ -315,6 +319,8 @@ def _server_main(conn, source_spec, server_kw) -> None:  # pragma: no cover - ru
                 conn.send(srv.start_monotonic)
             elif name == "client_count":
                 conn.send(srv.client_count)
+            elif name == "send_log":
+                conn.send(np.array(srv.send_log, dtype=float).reshape(-1, 2))
             else:
                 conn.send(getattr(srv, name)(*args))
     except (EOFError, OSError):
@@ -397,6 +403,10 @@ class ServerProcess:
     @property
     def client_count(self) -> int:
         return self._call("client_count")
+
+    def send_log(self) -> NDArray[np.float64]:
+        """(n, 2): newest event timestamp of each packet sent, and the host time it was sent."""
+        return self._call("send_log")
 
     def stop(self) -> None:
         if self._proc is None:

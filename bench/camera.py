@@ -1,0 +1,141 @@
+"""Camera benchmarks: simulator real-time factor, driver ingest throughput and event-to-daemon latency.
+
+    .venv/bin/python bench/camera.py [--quick]
+
+1. Simulator real-time factor (simulated s per wall s; > 1 is faster than real time) at the paper's
+   motions: hole tracking at 25/100/200 mm/s at 75 mm standoff, and a workspace scan at 1.5 m/s at
+   0.5 m over a plate with holes on a textured table.  Serial kernels (the default) and 2 threads.
+2. Driver ingest: a fake DAVIS server (own process) streams synthetic events at a given rate through
+   dv's NetworkReader in the driver's worker to the asyncio consumer; received rate and drops.
+3. Latency from the fake camera sending a packet to its events being available in the daemon
+   (``next_batch`` returning them), p50 / p99; the server's own schedule lag is reported apart.
+Outputs: printed tables and ``bench/out/camera.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from cellctl.calibration import CameraModel  # noqa: E402
+from fakes.davis.scene import Hole, Lighting, Plate, Scene  # noqa: E402
+from fakes.davis.simulator import EventSimulator, StepConfig  # noqa: E402
+
+CAL = ROOT / "config" / "camera" / "davis346-6mm.json"
+
+
+def _traj(z: float, v: float, x0: float):
+    def f(t):
+        t = np.asarray(t, dtype=float)
+        T = np.tile(np.eye(4), (t.size, 1, 1))
+        T[:, 0, 3] = x0 + v * t
+        T[:, 2, 3] = -z
+        return T
+
+    return f
+
+
+def bench_simulator(quick: bool) -> list[dict]:
+    cam = CameraModel.pinhole(320, 320, 173, 130, (346, 260))
+    holes = [Hole(x, y, 0.0048) for x in np.arange(-0.25, 0.26, 0.05) for y in (-0.1, 0.0, 0.1)]
+    scene = Scene(plate=Plate(holes=holes), lighting=Lighting(400.0))
+    cases = [("track 25 mm/s @ 75 mm", 0.075, 0.025, -0.005), ("track 100 mm/s @ 75 mm", 0.075, 0.1, -0.02),
+             ("track 200 mm/s @ 75 mm", 0.075, 0.2, -0.04), ("scan 1.5 m/s @ 0.5 m", 0.5, 1.5, -0.3)]
+    sim_s = 0.1 if quick else 0.3
+    rows = []
+    for threads in (1, 2):
+        for name, z, v, x0 in cases:
+            sim = EventSimulator(scene, cam, _traj(z, v, x0), seed=0, steps=StepConfig(threads=threads))
+            sim.advance(0.01)  # compile / warm up
+            reps = []
+            n_ev = 0
+            for _ in range(1 if quick else 3):
+                t0 = time.perf_counter()
+                start = sim.t
+                ev = sim.advance(start + sim_s / (1 if quick else 3))
+                reps.append((sim.t - start) / (time.perf_counter() - t0))
+                n_ev += len(ev)
+            rows.append({"case": name, "threads": threads, "rtf_median": float(np.median(reps)),
+                         "events_per_sim_s": n_ev / (sim.t - 0.01), "image_speed_px_s": 320 * v / z,
+                         "render_steps_per_sim_s": sim.n_render_steps / sim.t})
+    return rows
+
+
+async def _ingest(rate: float, duration: float) -> dict:
+    from cellctl.config.camera import CameraConfig
+    from cellctl.drivers.camera import DvEventCamera
+    from fakes.davis.server import ServerProcess
+
+    srv = ServerProcess(("synthetic", rate, duration, 1_000_000_000, 1))
+    cam = DvEventCamera(CameraConfig(calibration=CAL, link={"kind": "network", "port": srv.port},
+                                     liveness_timeout_s=2.0, latency_s=0.0))
+    try:
+        await cam.open()
+        n = 0
+        seen = []  # (newest timestamp of the batch, host time it became available)
+        t_end = time.monotonic() + duration + 5
+        first = None
+        while n < int(rate * duration) and time.monotonic() < t_end:
+            b = await cam.next_batch(timeout=0.5)
+            if b is None:
+                continue
+            now = time.monotonic()
+            first = first or now
+            seen.append((int(b.events["timestamp"][-1]), now))
+            n += len(b)
+        took = time.monotonic() - first
+        c = cam.counters
+        st = srv.stats
+        log = srv.send_log()  # when the fake camera actually sent each packet (its own lag excluded)
+        seen_a = np.array(seen, dtype=float)
+        k = np.clip(np.searchsorted(log[:, 0], seen_a[:, 0], side="left"), 0, len(log) - 1)
+        lat = seen_a[:, 1] - log[k, 1]
+        return {"offered_Mev_s": rate / 1e6, "sent": st.events_sent, "received": n,
+                "received_Mev_s": n / took / 1e6, "server_max_lag_ms": st.max_lag_s * 1e3,
+                "dropped_worker": c.dropped_worker_overflow, "dropped_queue": c.dropped_queue_overflow,
+                "latency_ms_p50": float(np.percentile(lat, 50) * 1e3),
+                "latency_ms_p99": float(np.percentile(lat, 99) * 1e3)}
+    finally:
+        await cam.close()
+        srv.stop()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter runs (~1 min)")
+    args = ap.parse_args()
+    out = {"simulator": bench_simulator(args.quick)}
+    print("\n== simulator real-time factor (sim s / wall s; >1 = faster than real time)")
+    print(f"{'case':28s} {'thr':>3s} {'RTF':>6s} {'Mev/sim-s':>10s} {'px/s':>6s} {'steps/sim-s':>11s}")
+    for r in out["simulator"]:
+        print(f"{r['case']:28s} {r['threads']:3d} {r['rtf_median']:6.2f} {r['events_per_sim_s'] / 1e6:10.3f} "
+              f"{r['image_speed_px_s']:6.0f} {r['render_steps_per_sim_s']:11.0f}")
+    ingest = []
+    for rate, dur in ([(1e6, 3.0), (4e6, 2.0)] if args.quick else [(1e6, 10.0), (4e6, 3.0), (8e6, 3.0)]):
+        ingest.append(asyncio.run(_ingest(rate, dur)))
+    out["ingest"] = ingest
+    print("\n== driver ingest: fake server (own process) → dv NetworkReader (worker) → asyncio consumer")
+    print("latency: from the fake camera sending a packet to next_batch() returning its events")
+    print(f"{'offered M/s':>11s} {'recv M/s':>9s} {'recv/sent':>10s} {'drops':>7s} {'srv lag ms':>10s} "
+          f"{'lat p50 ms':>10s} {'lat p99 ms':>10s}")
+    for r in ingest:
+        print(f"{r['offered_Mev_s']:11.1f} {r['received_Mev_s']:9.2f} {r['received'] / max(r['sent'], 1):10.4f} "
+              f"{r['dropped_worker'] + r['dropped_queue']:7d} {r['server_max_lag_ms']:10.1f} "
+              f"{r['latency_ms_p50']:10.2f} {r['latency_ms_p99']:10.2f}")
+    od = ROOT / "bench" / "out"
+    od.mkdir(parents=True, exist_ok=True)
+    (od / "camera.json").write_text(json.dumps(out, indent=2))
+    print(f"\nwritten {od / 'camera.json'}")
+
+
+if __name__ == "__main__":
+    main()
