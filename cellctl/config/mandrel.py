@@ -25,7 +25,7 @@ class MandrelConfig(Strict):
     eds: ConfigPath
     heartbeat_period_s: Annotated[float, Field(ge=0.01, le=65.535)] = 0.1  # written to 0x1017
     heartbeat_misses: Annotated[int, Field(ge=1, le=10)] = 3  # missed periods → fault
-    pdo_timeout_s: PositiveFloat = 0.05  # no TPDO for this long (they come every 10 ms) → fault
+    pdo_timeout_s: PositiveFloat = 0.1  # no TPDO for this long (they come every 10 ms) → fault
     sdo_timeout_s: PositiveFloat = 0.3
     connect_timeout_s: PositiveFloat = 3.0
     profile_velocity_m_s: Annotated[float, Field(gt=0, le=0.05)] = 0.02  # 0x6081

@@ -154,7 +154,14 @@ class CanopenMandrel:
         """Open the bus, NMT the node to OPERATIONAL with our heartbeat time, then CiA 402 to OPERATION ENABLED."""
         c = self.cfg
         self._loop = asyncio.get_running_loop()
-        await asyncio.to_thread(self._open)
+        # python-can's socketcand connect retries for 10 s and then waits for the greeting without a timeout:
+        # bound it here (a stuck worker thread ends when the peer closes)
+        try:
+            await asyncio.wait_for(asyncio.to_thread(self._open), c.connect_timeout_s)
+        except asyncio.TimeoutError:
+            raise DeviceTimeout(f"{self.name}: CAN {c.interface}/{c.channel}"
+                                f"{f' at {c.host}:{c.port}' if c.host else ''} did not open within "
+                                f"{c.connect_timeout_s:.1f} s (mandrel.connect_timeout_s)") from None
         try:
             await self._wait_heartbeat(c.connect_timeout_s)
             self._node.nmt.state = "PRE-OPERATIONAL"

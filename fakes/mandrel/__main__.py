@@ -49,8 +49,11 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({"host": host, "port": port, "hooks": hooks_path}), flush=True)
     stop.wait()
     hooks.close()
-    node.close()
-    return 0
+    node.server.kill()  # close the TCP clients: they see the server die
+    # everything else lives in this process (virtual bus, threads): exit without waiting for python-can's
+    # notifier threads (up to 1 s each)
+    sys.stdout.flush()
+    os._exit(0)
 
 
 if __name__ == "__main__":

@@ -302,7 +302,7 @@ class MandrelPhysics:
         # protections
         if d.state != "OPERATION_ENABLED":
             return
-        if s.insertion_force > self.insertion_force_limit:
+        if s.insertion_force > self.insertion_force_limit and s.v > 0:  # pushing on: a jam
             self.set_fault(EMCY_JAM, f"insertion force {s.insertion_force:.1f} N above "
                                      f"{self.insertion_force_limit:.1f} N at tip depth {1e3 * z_new:.2f} mm, "
                                      f"axis {1e3 * e:.3f} mm off the hole centre")

@@ -106,6 +106,8 @@ def mandrel_fake(world_file: Path) -> Iterator[Fake]:
 @pytest.fixture
 def drill_cfg(drill_fake: Fake) -> Callable[..., DrillConfig]:
     def make(**kw) -> DrillConfig:
+        # the machine is shared (2 cores, several engineers): supervision not under test gets slack
+        kw = {"link_timeout_s": 0.5, **kw}
         return DrillConfig(port=drill_fake.info["pty"], **kw)
     return make
 
@@ -113,6 +115,8 @@ def drill_cfg(drill_fake: Fake) -> Callable[..., DrillConfig]:
 @pytest.fixture
 def mandrel_cfg(mandrel_fake: Fake) -> Callable[..., MandrelConfig]:
     def make(**kw) -> MandrelConfig:
+        # the machine is shared: supervision not under test gets slack (tests of it pass their own values)
+        kw = {"pdo_timeout_s": 0.5, "heartbeat_misses": 6, **kw}
         return MandrelConfig(interface="socketcand", channel="can0", host=mandrel_fake.info["host"],
                              port=mandrel_fake.info["port"], eds=EDS, **kw)
     return make
