@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -158,12 +159,12 @@ def occlusion_mask(rec: Rec) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------
-def run_ours(rec: Rec, occlude: bool, config: HoughConfig | None = None):
+def run_ours(rec: Rec, occlude: bool, config: HoughConfig | None = None, offset=INIT_OFFSET):
     """Outputs (t, a, b, r, lost, conf, cov_aa, cov_bb) every 1 ms, and the CPU seconds spent."""
     keep = occlusion_mask(rec) if occlude else np.ones(len(rec.t_us), bool)
     t, x, y = rec.t_us[keep], rec.x[keep], rec.y[keep]
     g0 = rec.truth(rec.t0)
-    tr = HoughTracker(config or HoughConfig(), Intrinsics(FX, FY, CX, CY, RES), g0[:2] + INIT_OFFSET, Z, rec.t0,
+    tr = HoughTracker(config or HoughConfig(), Intrinsics(FX, FY, CX, CY, RES), g0[:2] + offset, Z, rec.t0,
                       twist=rec.twist(rec.t0))
     edges = np.arange(rec.t0, rec.t0 + int(rec.duration * 1e6), 1000)
     idx = np.searchsorted(t, edges)
@@ -307,7 +308,14 @@ def reacquisition_ms(rec: Rec, out: np.ndarray) -> float | None:
     return float((after[np.argmax(ok), 0] - t_end) / 1000)
 
 
-def throughput_and_latency(rec: Rec, rate: float = 1e6):
+def acquisition_ms(rec: Rec, out: np.ndarray) -> float | None:
+    """Time from the start to the first output that is not lost and within 1 px."""
+    g = rec.truth(out[:, 0])
+    ok = (out[:, 4] == 0) & (np.hypot(out[:, 1] - g[:, 0], out[:, 2] - g[:, 1]) <= DETECT_PX)
+    return float((out[np.argmax(ok), 0] - rec.t0) / 1000) if ok.any() else None
+
+
+def throughput_and_latency(rec: Rec, rate: float = 1e6, repeats: int = 5):
     """Our tracker on the stream + uniform background events up to ``rate`` ev/s."""
     rng = np.random.default_rng(0)
     n_add = max(int(rate * rec.duration) - len(rec.t_us), 0)
@@ -319,33 +327,66 @@ def throughput_and_latency(rec: Rec, rate: float = 1e6):
     intr = Intrinsics(FX, FY, CX, CY, RES)
     g0 = rec.truth(rec.t0)
     # throughput: whole stream in 1 ms batches (plus set_motion and estimate per batch)
-    runs = []
-    for _ in range(3):
+    load = os.getloadavg()[0]
+    runs, cpu_runs = [], []
+    for _ in range(repeats):
         tr = HoughTracker(HoughConfig(), intr, g0[:2] + INIT_OFFSET, Z, rec.t0, twist=rec.twist(rec.t0))
         edges = np.arange(rec.t0, rec.t0 + int(rec.duration * 1e6) + 1000, 1000)
         idx = np.searchsorted(t, edges)
         c0 = time.perf_counter()
+        p0 = time.thread_time()
         for k in range(len(edges) - 1):
             tr.set_motion(rec.twist(edges[k] + 500), Z, t_us=int(edges[k]))
             tr.process(x[idx[k]:idx[k + 1]], y[idx[k]:idx[k + 1]], t[idx[k]:idx[k + 1]])
             tr.estimate()
         runs.append(time.perf_counter() - c0)
+        cpu_runs.append(time.thread_time() - p0)
     cpu = float(np.median(runs))
     thr = len(t) / cpu
+    thr_best = len(t) / float(np.min(runs))
+    thr_cpu = len(t) / float(np.median(cpu_runs))
     counters = tr.counters
+    p50s, p99s, maxs, c50s, c99s = [], [], [], [], []
+    for _ in range(3):
+        lat, lat_cpu = _latency_run(rec, t, x, y, intr, g0)
+        p50s.append(np.percentile(lat, 50))
+        p99s.append(np.percentile(lat, 99))
+        maxs.append(lat.max())
+        c50s.append(np.percentile(lat_cpu, 50))
+        c99s.append(np.percentile(lat_cpu, 99))
+    # OpenCV event-frame baseline (1 ms and 10 ms) on the same stream
+    cv1 = float(np.median([run_event_frames(rec, 1000, False, t, x, y)[1] for _ in range(repeats)]))
+    cv10 = float(np.median([run_event_frames(rec, 10_000, False, t, x, y)[1] for _ in range(repeats)]))
+    return {"events": int(len(t)), "stream_rate_ev_s": len(t) / rec.duration, "cpu_s": cpu,
+            "throughput_ev_s": thr, "throughput_best_ev_s": thr_best, "throughput_cpu_ev_s": thr_cpu,
+            "latency_cpu_p50_us": float(np.median(c50s)), "latency_cpu_p99_us": float(np.median(c99s)),
+            "latency_p50_us": float(np.median(p50s)), "latency_p99_us": float(np.median(p99s)),
+            "latency_max_us": float(np.median(maxs)), "loadavg_1min": load,
+            "counters": counters, "opencv_ev1ms_cpu_s": cv1, "opencv_ev10ms_cpu_s": cv10,
+            "ratio_ours_to_ev1ms": cpu / cv1, "ratio_ours_to_ev10ms": cpu / cv10}
+
+
+def _latency_run(rec, t, x, y, intr, g0):
+    """A queue served by the tracker at the events' timestamps: each call takes every event that has
+    arrived (at most 2000), then estimates; latency = end of that call − event time."""
     # latency: a queue served by the tracker, taking every event that has arrived (max 2000 per call)
     tr = HoughTracker(HoughConfig(), intr, g0[:2] + INIT_OFFSET, Z, rec.t0, twist=rec.twist(rec.t0))
     lat = np.empty(len(t))
+    lat_cpu = np.empty(len(t))
     now = float(t[0])
+    now_cpu = float(t[0])
     i = 0
     n = len(t)
     next_ms = rec.t0
     while i < n:
         if t[i] > now:
             now = float(t[i])
+        if t[i] > now_cpu:
+            now_cpu = float(t[i])
         j = min(int(np.searchsorted(t, now, side="right")), i + 2000)
         j = max(j, i + 1)
         c0 = time.perf_counter()
+        p0 = time.thread_time()
         if t[i] >= next_ms:  # new twist from the robot every millisecond
             next_ms = int(t[i]) - (int(t[i]) - rec.t0) % 1000
             tr.set_motion(rec.twist(next_ms + 500), Z, t_us=int(t[i]))
@@ -354,16 +395,11 @@ def throughput_and_latency(rec: Rec, rate: float = 1e6):
         tr.estimate()
         s = (time.perf_counter() - c0) * 1e6
         now += s
+        now_cpu += (time.thread_time() - p0) * 1e6
         lat[i:j] = now - t[i:j]
+        lat_cpu[i:j] = now_cpu - t[i:j]
         i = j
-    # OpenCV event-frame baseline (1 ms and 10 ms) on the same stream
-    _, cv1 = run_event_frames(rec, 1000, False, t, x, y)
-    _, cv10 = run_event_frames(rec, 10_000, False, t, x, y)
-    return {"events": int(len(t)), "stream_rate_ev_s": len(t) / rec.duration, "cpu_s": cpu,
-            "throughput_ev_s": thr, "latency_p50_us": float(np.percentile(lat, 50)),
-            "latency_p99_us": float(np.percentile(lat, 99)), "latency_max_us": float(lat.max()),
-            "counters": counters, "opencv_ev1ms_cpu_s": cv1, "opencv_ev10ms_cpu_s": cv10,
-            "ratio_ours_to_ev1ms": cpu / cv1, "ratio_ours_to_ev10ms": cpu / cv10}
+    return lat, lat_cpu
 
 
 def covariance_check(rec: Rec, out: np.ndarray, stat_from_s: float):
@@ -405,6 +441,8 @@ def main() -> None:
                 r["reacq_ms"] = reacquisition_ms(rec, occl[m])
                 row[m] = r
             row["ours"]["nees"] = covariance_check(rec, ours, sf)
+            row["ours"]["acq_ms"] = acquisition_ms(rec, ours)
+            row["ours"]["acq4px_ms"] = acquisition_ms(rec, run_ours(rec, False, offset=np.array([3.0, -2.6]))[0])
             row["ours"]["rms_r_px"] = float(np.sqrt(np.mean(
                 (ours[(ours[:, 0] - rec.t0) * 1e-6 >= sf, 3] - rec.truth(ours[(ours[:, 0] - rec.t0) * 1e-6 >= sf, 0])[:, 2]) ** 2)))
             table.append(row)
@@ -433,15 +471,18 @@ def print_tables(table, perf, methods) -> None:
         print(f"| {row['lux']:g} | {row['speed_mm_s']:g} | " + " | ".join(
             f"{fmt(row[m]['rms_px'])} | {fmt(row[m]['p95_px'])} | {row[m]['detect']:.2f}" for m in methods) + " |")
     print("\n## Ours: RMS in mm, radius RMS, NEES of the covariance, re-acquisition after a 30 ms occlusion (ms)")
-    print("| lux | mm/s | RMS mm | r RMS px | NEES | " + " | ".join(f"{m} reacq ms" for m in methods) + " |")
-    print("|---|---|---|---|---|" + "---|" * len(methods))
+    print("| lux | mm/s | RMS mm | r RMS px | NEES | acq ms (1.3 px) | acq ms (4 px) | "
+          + " | ".join(f"{m} reacq ms" for m in methods) + " |")
+    print("|---|---|---|---|---|---|---|" + "---|" * len(methods))
     for row in table:
         o = row["ours"]
         print(f"| {row['lux']:g} | {row['speed_mm_s']:g} | {fmt(o['rms_mm'])} | {fmt(o['rms_r_px'])} | "
-              f"{fmt(o['nees'], 2)} | " + " | ".join(fmt(row[m]["reacq_ms"], 0) for m in methods) + " |")
-    print("\n## Throughput and latency (one core, 400 lx 200 mm/s stream + uniform events to 1 M ev/s)")
-    for k in ("events", "stream_rate_ev_s", "cpu_s", "throughput_ev_s", "latency_p50_us", "latency_p99_us",
-              "latency_max_us", "opencv_ev1ms_cpu_s", "opencv_ev10ms_cpu_s", "ratio_ours_to_ev1ms",
+              f"{fmt(o['nees'], 2)} | {fmt(o['acq_ms'], 0)} | {fmt(o['acq4px_ms'], 0)} | " + " | ".join(fmt(row[m]["reacq_ms"], 0) for m in methods) + " |")
+    print("\n## Throughput and latency (one core, 400 lx 200 mm/s stream + uniform events to 1 M ev/s;"
+          " median of repeats; the machine is shared: see loadavg)")
+    for k in ("events", "stream_rate_ev_s", "cpu_s", "throughput_ev_s", "throughput_best_ev_s",
+              "throughput_cpu_ev_s", "latency_p50_us", "latency_p99_us", "latency_max_us", "latency_cpu_p50_us",
+              "latency_cpu_p99_us", "loadavg_1min", "opencv_ev1ms_cpu_s", "opencv_ev10ms_cpu_s", "ratio_ours_to_ev1ms",
               "ratio_ours_to_ev10ms"):
         v = perf[k]
         print(f"  {k:24s} {v:,.3f}" if isinstance(v, float) else f"  {k:24s} {v}")

@@ -451,6 +451,38 @@ def refresh_velocity(st, cfg, motion, nb, na):
 
 
 @njit(cache=True)
+def _inv3(M, out):
+    """Inverse of a 3×3 matrix by cofactors into ``out``; returns the determinant (0: singular)."""
+    c00 = M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]
+    c01 = M[1, 2] * M[2, 0] - M[1, 0] * M[2, 2]
+    c02 = M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]
+    det = M[0, 0] * c00 + M[0, 1] * c01 + M[0, 2] * c02
+    if det == 0.0:
+        return 0.0
+    inv = 1.0 / det
+    out[0, 0] = c00 * inv
+    out[1, 0] = c01 * inv
+    out[2, 0] = c02 * inv
+    out[0, 1] = (M[0, 2] * M[2, 1] - M[0, 1] * M[2, 2]) * inv
+    out[1, 1] = (M[0, 0] * M[2, 2] - M[0, 2] * M[2, 0]) * inv
+    out[2, 1] = (M[0, 1] * M[2, 0] - M[0, 0] * M[2, 1]) * inv
+    out[0, 2] = (M[0, 1] * M[1, 2] - M[0, 2] * M[1, 1]) * inv
+    out[1, 2] = (M[0, 2] * M[1, 0] - M[0, 0] * M[1, 2]) * inv
+    out[2, 2] = (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]) * inv
+    return det
+
+
+@njit(cache=True)
+def _mul3(A, B, out):
+    for p in range(3):
+        for q in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += A[p, k] * B[k, q]
+            out[p, q] = acc
+
+
+@njit(cache=True)
 def refine_circle(buf, n_valid, st, a, b, r, h, iters, out):
     """Sub-pixel refinement: maximise the same score as the accumulator, F(a, b, r) = Σ_e ω̃_e·K(ρ_e/h)
     with ρ_e = |p_e − (a, b)| − (r + δr_e), over the buffered events (p_e carried to t_H, ω̃_e their
@@ -481,7 +513,10 @@ def refine_circle(buf, n_valid, st, a, b, r, h, iters, out):
     n_in = 0
     sw = 0.0
     M = np.zeros((3, 3))
+    Mi = np.zeros((3, 3))
     S = np.zeros((3, 3))
+    T = np.zeros((3, 3))
+    cov = np.zeros((3, 3))
     for it in range(iters + 1):
         m00 = m01 = m02 = m11 = m12 = m22 = 0.0
         s00 = s01 = s02 = s11 = s12 = s22 = 0.0
@@ -529,7 +564,7 @@ def refine_circle(buf, n_valid, st, a, b, r, h, iters, out):
         M[1, 1] = m11
         M[1, 2] = M[2, 1] = m12
         M[2, 2] = m22
-        det = np.linalg.det(M)
+        det = _inv3(M, Mi)
         if not (abs(det) > 1e-12 * sw * sw * sw):
             ok = 0.0
             break
@@ -542,16 +577,15 @@ def refine_circle(buf, n_valid, st, a, b, r, h, iters, out):
             S[2, 2] = s22
             ok = 1.0
             break
-        step = np.linalg.solve(M, np.array([g0, g1, g2]))
-        a -= step[0]
-        b -= step[1]
-        r -= step[2]
+        a -= Mi[0, 0] * g0 + Mi[0, 1] * g1 + Mi[0, 2] * g2
+        b -= Mi[1, 0] * g0 + Mi[1, 1] * g1 + Mi[1, 2] * g2
+        r -= Mi[2, 0] * g0 + Mi[2, 1] * g1 + Mi[2, 2] * g2
     out[0] = a
     out[1] = b
     out[2] = r
     if ok > 0.0:
-        inv = np.linalg.inv(M)
-        cov = inv @ S @ inv
+        _mul3(Mi, S, T)
+        _mul3(T, Mi, cov)
         for p in range(3):
             for q in range(3):
                 out[3 + 3 * p + q] = cov[p, q]
@@ -587,6 +621,7 @@ def infer(A, st, si, cfg, motion, qfit, buf, n_valid, iters, floor_px, out):
     fitted = False
     pos = np.array([float(i), float(j), float(k)])
     Q = np.zeros((3, 3))
+    Qinv = np.zeros((3, 3))
     if nr >= 3:
         kc = min(max(k, 1), nr - 2)
         block = np.empty(27)
@@ -596,7 +631,12 @@ def infer(A, st, si, cfg, motion, qfit, buf, n_valid, iters, floor_px, out):
                 for di in range(-1, 2):
                     block[n] = A[kc + dk, jc + dj, ic + di]
                     n += 1
-        p = qfit @ block
+        p = np.zeros(10)
+        for u_ in range(10):
+            acc = 0.0
+            for n_ in range(27):
+                acc += qfit[u_, n_] * block[n_]
+            p[u_] = acc
         g = np.array([p[1], p[2], p[3]])
         Q[0, 0] = 2 * p[4]
         Q[1, 1] = 2 * p[5]
@@ -604,9 +644,14 @@ def infer(A, st, si, cfg, motion, qfit, buf, n_valid, iters, floor_px, out):
         Q[0, 1] = Q[1, 0] = p[7]
         Q[0, 2] = Q[2, 0] = p[8]
         Q[1, 2] = Q[2, 1] = p[9]
-        ev = np.linalg.eigvalsh(Q)
-        if ev.max() < 0.0:
-            delta = -np.linalg.solve(Q, g)
+        # negative definite (Sylvester: leading minors alternate in sign)
+        m1 = Q[0, 0]
+        m2 = Q[0, 0] * Q[1, 1] - Q[0, 1] * Q[1, 0]
+        det = _inv3(Q, Qinv)
+        if m1 < 0.0 and m2 > 0.0 and det < 0.0:
+            delta = np.zeros(3)
+            for u_ in range(3):
+                delta[u_] = -(Qinv[u_, 0] * g[0] + Qinv[u_, 1] * g[1] + Qinv[u_, 2] * g[2])
             cand = np.array([ic + delta[0], jc + delta[1], kc + delta[2]])
             if abs(cand[0] - i) <= 1.0 and abs(cand[1] - j) <= 1.0 and abs(cand[2] - k) <= 1.0:
                 pos = cand
@@ -633,11 +678,10 @@ def infer(A, st, si, cfg, motion, qfit, buf, n_valid, iters, floor_px, out):
             n_eff = (1.0 - st[PRIOR]) ** 2 / s2 if s2 > 0.0 else 0.0
             n_sig = max(n_eff * max(conf, 0.05), 1.0)
             f_pk = max(A[k, j, i] - mean, 1e-300)
-            Qi = np.linalg.inv(-Q)
             sc = np.array([bin_, bin_, rbin])
             for p_ in range(3):
                 for q_ in range(3):
-                    cov[p_, q_] = sc[p_] * Qi[p_, q_] * sc[q_] * 0.4 * f_pk / n_sig
+                    cov[p_, q_] = -sc[p_] * Qinv[p_, q_] * sc[q_] * 0.4 * f_pk / n_sig
         else:
             half = 0.5 * (na - 1) * bin_
             cov[0, 0] = half * half
