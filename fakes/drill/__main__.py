@@ -16,13 +16,15 @@ import threading
 
 from .hooks import HookServer
 from .slave import DrillSlave
-from .world import load_world
+from .world import follow_flange, load_world
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m fakes.drill", description=__doc__)
     ap.add_argument("--world", help="world file (YAML, see fakes/drill/world.py); default: one hole")
     ap.add_argument("--hooks", help="Unix socket of the test hooks (default: a temp path)")
+    ap.add_argument("--ur-host", help="follow the true flange pose of the fake UR controller at this address "
+                                      "(fakes.ur); without it the tool pose comes from the world file and hooks")
     ap.add_argument("--link", help="make a symlink at this path to the pty")
     ap.add_argument("--slave-id", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
@@ -42,6 +44,8 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
+    if a.ur_host:
+        follow_flange(world.tool, a.ur_host)
     slave.start()
     hooks.start()
     print(json.dumps({"pty": slave.pty_path, "hooks": hooks_path, "link": a.link}), flush=True)

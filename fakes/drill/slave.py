@@ -254,6 +254,10 @@ class DrillSlave:
         def set_flange_pose(pose: list) -> None:
             self.world.tool.set_flange_pose(pose_to_matrix(pose))
 
+        def tool_pose() -> list:
+            """The flange pose B_T_E the fake uses now (4x4)."""
+            return self.world.tool.B_T_E.tolist()
+
         def drilled() -> list:
             with self.lock:
                 return list(self.drilled)

@@ -165,3 +165,21 @@ def load_world(path: str | Path | None) -> EndEffectorWorld:
                            float(t.get("standoff_m", 0.001)))
     gt = data.get("ground_truth")
     return EndEffectorWorld(wp, tool, Path(gt) if gt else None)
+
+
+def follow_flange(tool: ToolPose, host: str, rate_hz: float = 200.0) -> threading.Thread:
+    """Track the arm's true flange pose from the fake UR controller (``fakes.ur``'s truth stream on its hook
+    port) in a daemon thread; the tool pose then moves with the simulated arm."""
+    from fakes.ur.hooks import flange_stream  # the arm fake is optional for the end-effector fakes
+
+    def run() -> None:
+        import sys
+        try:
+            for msg in flange_stream(host, rate_hz=rate_hz):
+                tool.set_flange_pose(msg["B_T_E"])
+        except (OSError, ValueError) as e:
+            print(f"end-effector fake: flange stream from {host} ended: {e}", file=sys.stderr)
+
+    t = threading.Thread(target=run, name="flange-stream", daemon=True)
+    t.start()
+    return t

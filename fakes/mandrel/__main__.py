@@ -16,7 +16,7 @@ import threading
 from pathlib import Path
 
 from fakes.drill.hooks import HookServer
-from fakes.drill.world import load_world
+from fakes.drill.world import follow_flange, load_world
 
 from .node import MandrelNode
 
@@ -32,9 +32,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--port", type=int, default=29536)
     ap.add_argument("--channel", default="can0")
     ap.add_argument("--hooks", help="Unix socket of the test hooks (default: a temp path)")
+    ap.add_argument("--ur-host", help="follow the true flange pose of the fake UR controller at this address "
+                                      "(fakes.ur); without it the tool pose comes from the world file and hooks")
     a = ap.parse_args(argv)
     try:
-        node = MandrelNode(load_world(a.world), a.eds, a.node_id, a.host, a.port, a.channel)
+        world = load_world(a.world)
+        node = MandrelNode(world, a.eds, a.node_id, a.host, a.port, a.channel)
     except (OSError, ValueError) as e:
         print(f"fakes.mandrel: {e}", file=sys.stderr)
         return 2
@@ -43,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
+    if a.ur_host:
+        follow_flange(world.tool, a.ur_host)
     node.start()
     hooks.start()
     host, port = node.address

@@ -1,0 +1,82 @@
+"""The end-effector fakes' world: tool placement geometry and the true flange pose from the fake arm."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from fakes.drill.world import load_world
+
+from .conftest import ROOT, start_fake, stop_fake, wait_until
+
+
+def test_place_at_hole_puts_the_mandrel_axis_where_asked(world_file):
+    w = load_world(world_file)
+    w.tool.place_at_hole(w.workpiece, 1, (0.0002, -0.0001), standoff_m=0.003)
+    hit = w.tool.axis_hit(w.workpiece, "S")
+    assert (hit.x, hit.y) == pytest.approx((0.05 + 0.0002, 0.02 - 0.0001), abs=1e-12)
+    assert hit.distance == pytest.approx(0.003) and hit.cos_tilt == pytest.approx(1.0)
+    i, e = hit.nearest_hole(w.workpiece)
+    assert i == 1 and e == pytest.approx(np.hypot(0.0002, 0.0001))
+    # the drill tip sits 8.5 mm along x of the flange: over the +x nutplate position
+    d = w.tool.axis_hit(w.workpiece, "D")
+    assert (d.x, d.y) == pytest.approx((0.05 + 0.0085 + 0.0002, 0.02 - 0.0001), abs=1e-9)
+
+
+def test_bad_world_file_names_the_key(tmp_path):
+    p = tmp_path / "w.yaml"
+    p.write_text("plate: {B_T_W: {rotation: [0, 0, 0]}}\n")
+    with pytest.raises(ValueError, match=r"plate\.B_T_W: expected \{translation"):
+        load_world(p)
+
+
+_n = itertools.count()
+
+
+def _free_host() -> str:
+    for _ in range(200):
+        n = (os.getpid() * 7 + next(_n)) % 40000
+        host = f"127.{100 + n // 62500 % 100}.{n // 250 % 250}.{n % 250 + 2}"
+        s = socket.socket()
+        try:
+            s.bind((host, 30004))
+            return host
+        except OSError:
+            continue
+        finally:
+            s.close()
+    raise RuntimeError("no free loopback address")
+
+
+def test_drill_fake_follows_the_true_flange_pose_of_the_fake_arm(world_file):
+    from fakes.ur.hooks import flange_stream
+    host = _free_host()
+    ur = subprocess.Popen([sys.executable, "-m", "fakes.ur", "--host", host, "--profile", "ur10"], cwd=ROOT,
+                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    drill = None
+    try:
+        deadline = time.monotonic() + 20
+        while not ur.stdout.readline().startswith(b"fakes.ur ready"):
+            assert ur.poll() is None and time.monotonic() < deadline, "fake UR controller did not start"
+        drill = start_fake("fakes.drill", ["--world", str(world_file), "--ur-host", host])
+        truth = next(flange_stream(host))["B_T_E"]
+        wait_until(lambda: np.allclose(np.array(drill.hooks("tool_pose")), truth, atol=1e-9), 5,
+                   "drill fake tracking the arm's flange")
+        assert not np.allclose(truth, load_world(world_file).tool.B_T_E, atol=1e-3)  # it did move the tool
+    finally:
+        if drill is not None:
+            stop_fake(drill)
+        ur.terminate()
+        try:
+            ur.wait(5)
+        except subprocess.TimeoutExpired:
+            ur.kill()
+            ur.wait()
+        ur.stdout.close()
