@@ -130,7 +130,6 @@ class DvStreamServer:
         self._frozen = threading.Event()
         self._inject: list[bytes] = []
         self._flood: tuple[float, float, int] | None = None  # rate, until (monotonic), seed
-        self._flood_base: NDArray | None = None
         self._threads: list[threading.Thread] = []
         self.start_monotonic: float | None = None  # host time of elapsed 0 (first client, or start)
         self.send_log: deque[tuple[int, float]] = deque(maxlen=200_000)  # (newest timestamp, sent at)
@@ -175,8 +174,12 @@ class DvStreamServer:
             self._close(c)
 
     def flood(self, rate_hz: float = 12e6, duration_s: float = 1.0, seed: int = 7) -> None:
-        """Send synthetic events at ``rate_hz`` for ``duration_s`` (on top of the source)."""
-        self._flood = (rate_hz, time.monotonic() + duration_s, seed)
+        """Send ``rate_hz * duration_s`` synthetic events at ``rate_hz`` (on top of the source).
+
+        If the receiver cannot take them that fast, TCP backpressure slows the server and it catches up:
+        the number of flood events is fixed, the achieved rate is the receiver's limit.
+        """
+        self._flood = (rate_hz, int(rate_hz * duration_s), time.monotonic(), seed)
 
     def send_garbage(self, n_bytes: int = 4096, seed: int = 3) -> None:
         self._inject.append(np.random.default_rng(seed).integers(0, 256, n_bytes, dtype=np.uint8).tobytes())
@@ -277,19 +280,30 @@ class DvStreamServer:
             if self.source is not None:
                 parts.append(self.source.events_until(now - start))
             if self._flood is not None:
-                rate, until, seed = self._flood
-                if now >= until:
-                    self._flood = None
-                    self._flood_base = None
-                else:
-                    if self._flood_base is None:
-                        self._flood_base = synthetic_events(rate, self.packet_interval_s, 0, self.resolution, seed)
-                    fl = self._flood_base.copy()
-                    fl["timestamp"] += self._last_ts + 1
+                rate, total, t_start, seed = self._flood
+                due = min(total, int(rate * (now - t_start))) - self.stats.flood_events
+                due = min(due, 200_000)  # per tick; the rest follows (backpressure slows us down)
+                if due > 0:
+                    rng = np.random.default_rng([seed, k])
+                    lo = self._last_ts
+                    hi = max(lo + int(self.packet_interval_s * 1e6),
+                             int(parts[0]["timestamp"][-1]) if parts and len(parts[0]) else lo)
+                    fl = np.zeros(due, dtype=EVENT_DTYPE)
+                    fl["timestamp"] = rng.integers(lo, hi + 1, due)
+                    fl["x"] = rng.integers(0, self.resolution[0], due)
+                    fl["y"] = rng.integers(0, self.resolution[1], due)
+                    fl["polarity"] = rng.integers(0, 2, due)
                     parts.append(fl)
-                    self.stats.flood_events += len(fl)
-            ev = parts[0] if len(parts) == 1 else (np.sort(np.concatenate(parts), order="timestamp")
-                                                   if parts else np.zeros(0, EVENT_DTYPE))
+                    self.stats.flood_events += due
+                if self.stats.flood_events >= total:
+                    self._flood = None
+            if len(parts) == 1:
+                ev = parts[0]
+            elif parts:
+                ev = np.concatenate(parts)
+                ev = ev[np.argsort(ev["timestamp"], kind="stable")]
+            else:
+                ev = np.zeros(0, EVENT_DTYPE)
             if len(ev) == 0:
                 continue
             self._last_ts = int(ev["timestamp"][-1])

@@ -234,34 +234,58 @@ async def test_garbage_on_the_stream_is_a_clear_fault(servers, cameras):
             await cam.next_batch(timeout=0.1)
 
 
-async def test_flood_12M_events_per_s_accounted_and_loop_keeps_running(servers, cameras, loop_lag):
-    ev = synthetic_events(20_000, 30.0, t0_us=1_000_000, seed=8)
-    srv = servers(RecordingSource(ev))
+async def test_flood_12M_events_per_s_accounted_and_loop_keeps_running(server_processes, cameras, loop_lag):
+    """12 M events/s (the DAVIS346's bandwidth) for 0.5 s: all 6 M delivered or counted as dropped."""
+    srv = server_processes(("synthetic", 20_000, 30.0, 1_000_000, 8))
     cam = cameras(make_config({"kind": "network", "port": srv.port}, liveness_timeout_s=2.0),
                   max_queue_events=2_000_000)
     await cam.open()
     await _drain(cam, 2_000, 5.0)
+    received = 0
     async with loop_lag() as lag:
-        srv.flood(12e6, duration_s=1.0)
-        received = 0
+        srv.flood(12e6, duration_s=0.5)
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 1.5 or received < 1000:
+        while time.monotonic() - t0 < 1.0:
             b = await cam.next_batch(timeout=0.2)
             if b is not None:
                 received += len(b)
-            if time.monotonic() - t0 > 8:
-                break
-    await asyncio.sleep(0.3)
-    while (b := await cam.next_batch(timeout=0.3)) is not None:
-        received += len(b)
-        if cam.counters.events + cam.counters.dropped_worker_overflow >= srv.stats.events_sent:
+    # after the flood: take until the accounts balance (or 10 s)
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline:
+        c = cam.counters
+        st = srv.stats
+        if st.flood_events == 6_000_000 and c.events + c.dropped_worker_overflow + c.dropped_queue_overflow >= \
+                st.events_sent:
             break
+        t_take = time.monotonic()
+        while time.monotonic() - t_take < 0.1:
+            b = await cam.next_batch(timeout=0.05)
+            received += len(b) if b is not None else 0
     c = cam.counters
-    assert srv.stats.flood_events > 1_000_000
+    st = srv.stats
+    assert st.flood_events == 6_000_000, st
     assert cam.fault is None
-    # every event the server sent was delivered or counted as dropped
-    assert c.events + c.dropped_worker_overflow + c.dropped_non_monotonic >= srv.stats.events_sent - 50_000
+    # the last packets may be in flight when the stats were read: allow 0.1 s of the 20 k/s background
+    assert 0 <= st.events_sent - (c.events + c.dropped_worker_overflow + c.dropped_queue_overflow) <= 2_000, (st, c)
+    print(f"flood: sent {st.events_sent}, delivered {c.events}, dropped worker {c.dropped_worker_overflow}, "
+          f"queue {c.dropped_queue_overflow}; {lag}")
     assert lag.ok(), str(lag)
+
+
+async def test_a_consumer_that_stops_taking_loses_the_oldest_counted(server_processes, cameras):
+    srv = server_processes(("synthetic", 500_000, 30.0, 1_000_000, 9))
+    cam = cameras(make_config({"kind": "network", "port": srv.port}), max_queue_events=100_000)
+    await cam.open()
+    await _drain(cam, 10_000, 5.0)
+    deadline = time.monotonic() + 5.0
+    while cam.counters.dropped_queue_overflow < 200_000 and time.monotonic() < deadline:
+        await asyncio.sleep(0.05)  # the daemon is busy elsewhere: nobody takes batches
+    c = cam.counters
+    assert c.dropped_queue_overflow >= 200_000
+    assert cam._queued_events <= 100_000
+    b = await cam.next_batch(timeout=1.0)  # what is left is the newest data, still flowing
+    assert b is not None and cam.fault is None
+    assert b.events["t_host"][-1] > time.monotonic() - 0.5
 
 
 async def test_real_recording_replays_through_the_file_link(cameras):
