@@ -21,19 +21,23 @@ hand_eye:
   E_T_D: {translation: [0.0085, 0.0, 0.250], rotation: [0.0, 0.0, 0.0]}
 
 drill:
-  port: /tmp/cellctl-drill.pty     # the fake publishes its pty path here
+  port: /tmp/cellctl-drill.pty     # `python -m fakes.drill --link /tmp/cellctl-drill.pty` symlinks its pty here
   baudrate: 115200
   slave_id: 1
-  comm_timeout_ms: 500
-  poll_period_s: 0.01
+  comm_timeout_ms: 500             # the unit's own watchdog: a silent daemon stops the spindle
+  poll_period_s: 0.01              # a stall is seen within 50 ms
+  link_timeout_s: 0.2
+  current_limit_a: 12.0
 
 mandrel:
-  interface: socketcand
+  interface: socketcand            # production: socketcan on can0 (no host/port)
   channel: can0
-  host: 127.0.0.1
+  host: 127.0.0.1                  # `python -m fakes.mandrel --port 29536`
   port: 29536
   node_id: 0x21
   eds: eds/mandrel.eds
+  heartbeat_period_s: 0.1          # written to 0x1017; 3 missed periods → fault
+  heartbeat_misses: 3
 
 process:
   standoff_m: 0.075

@@ -184,3 +184,24 @@ def test_config_rejects_a_comm_timeout_shorter_than_two_polls():
     with pytest.raises(ValueError, match="comm_timeout_ms 15 must exceed two poll periods"):
         DrillConfig(port="/dev/null", comm_timeout_ms=15, poll_period_s=0.01)
     assert math.isclose(DrillConfig(port="/dev/null", comm_timeout_ms=0).poll_period_s, 0.01)
+
+
+async def test_driver_opens_the_fakes_published_symlink_from_the_cell_config(tmp_path, world_file):
+    """`--link` publishes the pty where config/cell.yaml's drill.port points (here a temp path)."""
+    from cellctl.config import load_cell_config
+    from .conftest import ROOT, start_fake, stop_fake
+    cell = load_cell_config(ROOT / "config" / "cell.yaml")
+    link = tmp_path / "drill.pty"
+    f = start_fake("fakes.drill", ["--world", str(world_file), "--link", str(link)])
+    try:
+        u = ModbusDrillUnit(cell.drill.model_copy(update={"port": str(link)}))
+        await u.connect()
+        try:
+            await u.enable()
+            assert u.status().ready and u.status().home
+            assert f.hooks("status")["comm_timeout_ms"] == cell.drill.comm_timeout_ms
+        finally:
+            await u.close()
+    finally:
+        stop_fake(f)
+    assert not link.exists()  # the fake removes its link when it stops
