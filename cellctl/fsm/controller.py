@@ -345,7 +345,8 @@ class CellController:
             step = self.plan.steps[self.cursor]
             self.log.info("step done", step=step.index, kind=step.kind, waypoint=step.waypoint, **(measured or {}))
             self.cursor += 1
-            self._publish_progress()
+            if self.cursor >= len(self.plan.steps):
+                self._publish_progress()  # 100 %; otherwise the next step's start reports the progress
 
     def request_stop(self) -> None:
         self._stop = True
