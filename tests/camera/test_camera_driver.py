@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import REAL_RECORDING, make_config
+from .conftest import REAL_RECORDING, make_config
 
 from cellctl.drivers.camera import (CameraFault, CameraNotFound, CameraTimeout, DvEventCamera, EventCamera,
                                     undistortion_lut)
@@ -111,7 +111,7 @@ async def test_pose_at_event_time_matches_ground_truth_at_200_mm_s(servers, came
     from fakes.davis.offline import simulate
     from fakes.davis.scene import Hole, Lighting, Plate, Scene
 
-    from conftest import straight_traj
+    from .conftest import straight_traj
 
     model_K = np.array([[320.0, 0, 173.0], [0, 320.0, 130.0], [0, 0, 1]])
     from cellctl.calibration import CameraModel

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import REAL_RECORDING, straight_traj
+from .conftest import REAL_RECORDING, straight_traj
 
 from fakes.davis.offline import Recording, simulate
 from fakes.davis.scene import Hole, Lighting, Plate, Scene
