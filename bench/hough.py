@@ -415,8 +415,14 @@ def covariance_check(rec: Rec, out: np.ndarray, stat_from_s: float):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="two speeds, 400 lx only, 0.2 s")
+    ap.add_argument("--perf", action="store_true", help="only throughput, latency and cost ratio")
     args = ap.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
+    if args.perf:
+        perf = throughput_and_latency(get_recording(400.0, 0.2, 0.2 if args.quick else 0.3))
+        (OUT / "hough_perf.json").write_text(json.dumps(perf, indent=1, default=float))
+        print_tables([], perf, [])
+        return
     speeds = [0.0, 0.025, 0.05, 0.1, 0.2, 0.4]
     luxes = [400.0, 0.5]
     duration = 0.3

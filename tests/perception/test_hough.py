@@ -277,3 +277,35 @@ def test_bad_input_is_refused_with_a_clear_message() -> None:
         tr.process(np.zeros(2), np.zeros(2), np.array([5, 3]))
     with pytest.raises(ValueError, match="twist"):
         tr.set_motion([0.0, 0.0])
+
+
+def test_motion_reversal_uses_each_periods_own_twist() -> None:
+    """set_motion(t_us=…) predicts the elapsed periods with the old twist before switching."""
+    v = 0.2
+    ud = -320 * v / Z
+    a, b = 180.0, 129.4
+    seg1 = circle_events([SyntheticCircle(a, b, R_PX, vel=(ud, 0.0))], 2500, 20_000, seed=15, round_to_pixel=True)
+    a_turn = a + ud * 0.02
+    seg2 = circle_events([SyntheticCircle(a_turn, b, R_PX, vel=(-ud, 0.0))], 2500, 20_000, seed=16,
+                         t0_us=20_000, round_to_pixel=True)
+    x, y, t = (np.concatenate(p) for p in zip(seg1, seg2))
+    tr = HoughTracker(HoughConfig(), INTR, (a + 0.5, b - 0.5), Z, 0, twist=[v, 0, 0, 0, 0, 0])
+    worst = 0.0
+    for lo in range(0, 40_000, 1000):
+        twist = [v if lo < 20_000 else -v, 0, 0, 0, 0, 0]
+        tr.set_motion(twist, Z, t_us=lo)
+        m = (t >= lo) & (t < lo + 1000)
+        tr.process(x[m], y[m], t[m])
+        e = tr.estimate(lo + 999)
+        ta = a + ud * (lo + 999) * 1e-6 if lo < 20_000 else a_turn - ud * (lo + 999 - 20_000) * 1e-6
+        if lo >= 10_000:
+            worst = max(worst, abs(e.a - ta))
+    assert worst < 0.2, worst
+
+
+def test_intrinsics_from_the_calibration_camera_model() -> None:
+    from cellctl.calibration import CameraModel
+
+    cam = CameraModel.pinhole(320.0, 321.0, 172.5, 129.5, (346, 260))
+    intr = Intrinsics.from_camera(cam)
+    assert (intr.fx, intr.fy, intr.cx, intr.cy, intr.resolution) == (320.0, 321.0, 172.5, 129.5, (346, 260))

@@ -209,11 +209,15 @@ def select_peak(A, a0, b0, r0, bin_, rbin, track_a, track_b, sel_px, r_exp, r_si
         for k in range(nr):
             dr = r0 + k * rbin - r_exp
             gr[k] = math.exp(-dr * dr / (2.0 * r_sigma * r_sigma))
+    ga = np.empty(na)  # the proximity prior is separable: exp(−da²/2σ²)·exp(−db²/2σ²)
+    for i in range(na):
+        da = a0 + i * bin_ - track_a
+        ga[i] = math.exp(-da * da * inv)
     for j in range(nb):
         db = b0 + j * bin_ - track_b
+        gb = math.exp(-db * db * inv)
         for i in range(na):
-            da = a0 + i * bin_ - track_a
-            g = math.exp(-(da * da + db * db) * inv)
+            g = gb * ga[i]
             m = -1.0
             mk = 0
             for k in range(nr):

@@ -7,33 +7,36 @@ cells (pitch ``radius_bin_px``), the *window*, at accumulator time t_H.  The win
 (a₀, b₀, r₀) in undistorted pixels, so it can follow the hole without resampling.
 
 Measurement update (eq. 16, one event at a time, as in the paper).  An event at undistorted (x, y),
-time t, is first carried to t_H with the predicted image velocity (u, v) = (x, y) − (u̇, v̇)·(t − t_H)
-(the paper lets events between two prediction steps vote unwarped), then votes for its cone
+time t, is first carried to t_H with the predicted image velocity (u, v) = (x, y) − (u̇, v̇)·(t − τ − t_H)
+(radius slices offset by ṙ·(t − τ − t_H); τ = ``event_latency_us``; the paper lets events between two
+prediction steps vote unwarped), then votes for its cone
 
-    V(a, b, r_k) = c_k · K(d / h),   d = |√((a − u)² + (b − v)²) − r_k|,   K(s) = max(0, 1 − s²),
-
-with c_k = bin² / (2π r_k · 4h/3) (a ring wholly inside the window has mass ≈ 1), and
+    V(a, b, r_k) = c_k · K(d̃ / h),   d̃ = (ρ² − r_k²) / (2 r_k),   ρ² = (a − u)² + (b − v)²,
+    K(s) = max(0, 1 − s²),   c_k = 3·bin² / (8π·h·r_k)   (a ring wholly inside the window has mass ≈ 1),
 
     H̄ ← (H̄ + w·ω·V) / (1 + w·ω·ΣV)                                            (ΣH̄ = 1 after each event)
 
 where w = 1 / ``memory_events`` and ω ∈ [0, 1] is a per-pixel weight (1/c_p, c_p the pixel's recent
 event count, decaying with ``pixel_tau_us``; 0 for a hot pixel).  This is an exponential forgetting of
-old votes in event count, not in time: when the camera stops, nothing is forgotten.
+old votes in event count, not in time: when the camera stops, nothing is forgotten.  Events whose cone
+cannot reach the window are gated out first.
 
 Prediction (eqs. 17-18), every ``period_us`` of event time (paper: 10 ms; default here 1 ms): the
 window origin moves by Δt·(u̇, v̇, ṙ), with (u̇, v̇) from eq. 14 evaluated at the window centre for the
 current camera twist (eq. 15 for planar motion) and ṙ = r·v_z/Z; then H̄ is convolved with a Gaussian
-of diagonal covariance Σ = q_pos·Δt + (q_rel·Δt·|u̇|)² (per axis; q_r·Δt + (q_rel·Δt·|ṙ|)² for r): the
-model uncertainty grows with the motion, so a still camera does not blur its estimate away.
+of diagonal covariance Σ = q_pos·Δt + (q_rel·Δt·|u̇|)² (per axis; q_r·Δt + (q_rel·Δt·|ṙ|)² for r),
+applied in lumps of ≥ 0.1 bin² (variances add): the model uncertainty grows with the motion, so a
+still camera does not blur its estimate away.
 
-Inference (eq. 19, and what the paper lacks): the peak is the argmax of max_r H̄ weighted by a Gaussian
+Inference (eq. 19, and what the paper lacks): the peak is the argmax of H̄ weighted by a Gaussian
 proximity prior around the predicted track (so a neighbouring hole in the window does not steal the
-track), refined to sub-cell precision by a least-squares quadratic fit over its 3×3×3 neighbourhood
-(exact for the Epanechnikov kernel near the peak).  Confidence = (H̄_peak·N_cells − 1)/(ρ_ideal − 1)
-clipped to [0, 1], where ρ_ideal is the same ratio for a perfect, noise-free circle.  Lost: confidence
-falls below ``confidence_lost``; found again above ``confidence_found`` (hysteresis, evaluated at every
-prediction step).  Covariance: a Laplace/sandwich estimate (−Q)⁻¹·0.4·F_peak/n_eff from the fitted
-curvature Q, the peak height F_peak and the effective number of votes n_eff, plus a floor.
+track) and a radius prior around F·R/Z; it is refined by a least-squares quadratic fit over its 3×3×3
+neighbourhood, then by Gauss-Newton/IRLS on the last ``refine_buffer`` voting events, which maximises
+the same score Σ ω̃_e·K(ρ_e/h) with the exact geometric distance.  Confidence =
+(H̄_peak·N_cells − 1)/(ρ_ideal − 1) clipped to [0, 1], where ρ_ideal is the same ratio for a perfect,
+noise-free circle.  Lost: confidence falls below ``confidence_lost``; found again above
+``confidence_found`` (hysteresis, evaluated at every prediction step).  Covariance: the refinement's
+sandwich estimate (else a Laplace estimate from the fitted curvature), plus ``covariance_floor_px``².
 """
 
 from __future__ import annotations
