@@ -241,7 +241,7 @@ class UrArm:
         state_rx, state_tx = ctx.Pipe(duplex=False)
         proc = ctx.Process(target=worker_main, args=(self._settings(), child_cmd, state_tx), daemon=True,
                            name=f"cellctl-arm-{self.config.host}")
-        proc.start()
+        await loop.run_in_executor(None, proc.start)  # fork/exec takes tens of ms: not on the loop
         child_cmd.close()
         state_tx.close()
         ready = loop.create_future()

@@ -89,6 +89,12 @@ class ArmWorker:
         self.velocity_deadline = 0.0
         self.exiting = False
         self.send_lock = threading.Lock()
+        self.slow_cycle_s = 2.0 * self.dt
+        self.slow_cycles = 0
+        self._sent = False
+        self._servo_ts: float | None = None
+        self.late_steps = 0
+        self._last_sample = None
 
     # -- plumbing ---------------------------------------------------------------------------------------------
     def reply(self, rid: int, ok: bool, payload: Any = None, kind: str = "fault") -> None:
@@ -186,6 +192,7 @@ class ArmWorker:
         yield from self.free()
         before = self.c.getAsyncOperationProgressEx()
         op0 = before.operationId()
+        self._sent = True
         if not started():
             raise self.failure(what)
         deadline = time.monotonic() + budget
@@ -231,7 +238,18 @@ class ArmWorker:
                                            "move_linear", None, np.asarray(pose), budget))
 
     def servo_cycle(self) -> None:
-        sample = self.servo.step()
+        """One servoJ setpoint, aligned to the controller's clock: when states were missed (this process
+        was late), the trajectory advances by as many periods as the controller did."""
+        ts = self.state["controller_time"]
+        steps = 1 if self._servo_ts is None else int(round((ts - self._servo_ts) / self.dt))
+        self._servo_ts = ts
+        sample = None
+        for _ in range(min(max(steps, 0), 10)):
+            sample = self.servo.step()
+        if sample is None:
+            return  # the same controller cycle again: its setpoint is already sent
+        self.late_steps += max(steps - 1, 0)
+        self._sent = True
         self.c.servoJ(sample.q.tolist(), 0.0, 0.0, self.dt, self.s["servo_lookahead_s"], self.s["servo_gain"])
         self._last_sample = sample
 
@@ -251,7 +269,7 @@ class ArmWorker:
                 continue
             self.servo_cycle()
             sample = self._last_sample
-            if sample.finished:
+            if sample is not None and sample.finished:
                 err = float(np.max(np.abs(self.state["q"] - sample.q)))
                 if self.servo.mode == "stopping" or err < tol:
                     yield from self.run_blocking(lambda: self.c.servoStop(4.0))
@@ -260,7 +278,8 @@ class ArmWorker:
                     return {"q": self.state["q"].tolist(), "mode": mode}
             yield
 
-    def job_speed_linear(self, twist, frame, acceleration) -> Job:
+    def job_speed_linear(self, twist, frame, acceleration, rid: int = -1) -> Job:
+        """speedL, re-sent every cycle (that stream is also the controller watchdog's kick)."""
         yield from self.ensure_program()
         v = np.asarray(twist, dtype=float)
         yield from self.free()
@@ -268,9 +287,18 @@ class ArmWorker:
             from scipy.spatial.transform import Rotation
             R = Rotation.from_rotvec(self.state["pose"][3:]).as_matrix()
             v = np.concatenate([R @ v[:3], R @ v[3:]])
+        self._sent = True
         if not self.c.speedL(v.tolist(), acceleration, 0.0):
             raise self.failure("speed_linear")
-        return {"twist_base": v.tolist()}
+        self.reply(rid, True, {"twist_base": v.tolist()})
+        while True:
+            yield
+            reason = self.stopped_reason()
+            if reason:
+                raise Stopped(f"speed_linear interrupted: {reason}")
+            if self.blocking is None:
+                self._sent = True
+                self.c.speedL(v.tolist(), acceleration, 0.0)
 
     def free(self) -> Job:
         """Yield until no blocking call is in flight (ur_rtde's control interface is used by one thread at a time)."""
@@ -291,8 +319,10 @@ class ArmWorker:
         if not self.state.get("program_running"):
             return {"q": self.state["q"].tolist()}
         yield from self.free()
-        if kind in ("speed_linear", "move_until_contact"):
-            self.c.speedL([0.0] * 6, max(deceleration * 0.5, 0.05), 0.0)
+        speed_mode = kind in ("speed_linear", "move_until_contact")
+        self._sent = True
+        if speed_mode:
+            self.c.speedL([0.0] * 6, max(deceleration, 0.05), 0.0)
         else:
             self.c.stopJ(deceleration, True)
         deadline = time.monotonic() + 2.0 + 10.0 / max(deceleration, 0.05)
@@ -300,6 +330,9 @@ class ArmWorker:
             if self.stopped_reason() or time.monotonic() > deadline:
                 break
             yield
+            if speed_mode and self.blocking is None:
+                self._sent = True
+                self.c.speedL([0.0] * 6, max(deceleration, 0.05), 0.0)
         if kind in ("speed_linear", "move_until_contact"):
             yield from self.run_blocking(lambda: self.c.speedStop(max(deceleration, 0.05)))
         return {"q": self.state["q"].tolist()}
@@ -323,14 +356,19 @@ class ArmWorker:
             push = -float(self.state["force"][:3] @ direction)  # reaction along the motion
             if push >= force_n:
                 contact = self.packed_state()
-                self.c.speedL([0.0] * 6, 10.0, 0.0)
                 while float(np.max(np.abs(self.state["qd"]))) > 1e-3:
+                    self._sent = True
+                    self.c.speedL([0.0] * 6, 10.0, 0.0)
                     yield
                 yield from self.run_blocking(lambda: self.c.speedStop(10.0))
                 return {"contact_state": contact, "force_along": push}
+            if self.blocking is None:
+                self._sent = True
+                self.c.speedL(v.tolist(), acceleration, 0.0)
             if time.monotonic() > deadline:
-                self.c.speedL([0.0] * 6, 1.0, 0.0)
                 while float(np.max(np.abs(self.state["qd"]))) > 1e-3:
+                    self._sent = True
+                    self.c.speedL([0.0] * 6, 1.0, 0.0)
                     yield
                 yield from self.run_blocking(lambda: self.c.speedStop(1.0))
                 raise WorkerError(f"move_until_contact: no contact force of {force_n:g} N within {timeout_s:g} s")
@@ -393,6 +431,7 @@ class ArmWorker:
                 self.cancel_motion(f"superseded by {name}")
                 q = self.state["q"]
                 self.servo.reset(q)
+                self._servo_ts = None
                 self.motion = (-1, "servo", self.job_servo())
             if name == "servo_to":
                 self.servo.set_position_target(kw["q"], kw.get("velocity_scale", 1.0))
@@ -425,8 +464,8 @@ class ArmWorker:
                 self.reply(self.servo_request, False, f"servo_to superseded by {name}", Superseded.kind)
                 self.servo_request = None
             if name == "speed_linear":
-                self.others.append((rid, name, job))
-                self.motion = (-1, "speed_linear", _idle())
+                job = self.job_speed_linear(rid=rid, **kw)
+                self.motion = (-1, name, job)
             else:
                 self.motion = (rid, name, job)
         else:
@@ -468,7 +507,8 @@ class ArmWorker:
                     return  # the receive link is gone: exit, the parent reconnects
                 time.sleep(0.0005)
                 continue
-            stale_since = time.monotonic()
+            t_loop = stale_since = time.monotonic()
+            self._sent = False
             while True:
                 try:
                     rid, name, kw = self.inbox.get_nowait()
@@ -483,10 +523,16 @@ class ArmWorker:
                 current = list(self.others)
                 finished = [item for item in current if self.step_job(*item)]
                 self.others = [o for o in self.others if o not in finished]
-            busy = self.motion is not None and self.motion[1] == "servo"
-            if not busy and self.blocking is None and self.state.get("program_running") \
+            spent = time.monotonic() - t_loop
+            if spent > self.slow_cycle_s:
+                self.slow_cycles += 1
+                if os.environ.get("CELLCTL_ARM_DEBUG"):
+                    import sys
+                    print(f"arm worker: slow cycle {spent * 1e3:.1f} ms (motion {self.motion and self.motion[1]}, "
+                          f"others {[o[1] for o in self.others]})", file=sys.stderr, flush=True)
+            if not self._sent and self.blocking is None and self.state.get("program_running") \
                     and self.s.get("controller_watchdog_hz", 0) > 0:
-                self.c.kickWatchdog()
+                self.c.kickWatchdog()  # only in cycles without a command: a kick overwrites the command register
         self.shutdown()
 
     def shutdown(self) -> None:
@@ -503,11 +549,6 @@ class ArmWorker:
                 obj.disconnect()
             except Exception:
                 pass
-
-
-def _idle() -> Job:
-    while True:
-        yield
 
 
 def worker_main(settings: dict, cmd_conn, state_conn) -> None:

@@ -12,10 +12,12 @@ Model (documented in ``docs/motion.md``):
 * ``speedj`` / ``speedl``: the commanded velocity ramps to the target with the given acceleration and is
   held until another command (the control script re-issues speedl/speedj in a loop, so the time argument
   does not end it).  speedl twists are of the TCP, in base axes.
-* ``servoj``: velocity feed-forward plus proportional correction, ``qd = v̂ + (q_target − q)/τ`` with
-  ``v̂`` the finite-difference velocity of the target stream (zero once the stream pauses longer than
-  the servo time) and ``τ = lookahead_time · 300 / gain`` (lookahead 0.1 s and gain 300 → τ = 0.1 s);
-  velocity and acceleration are clipped at the profile's limits.
+* ``servoj``: feed-forward of the setpoint stream plus proportional correction,
+  ``qd = v_ff + (q_target − (q + v_ff·t_left))/τ``: ``v_ff`` is the stream's finite-difference velocity
+  extrapolated with its acceleration (zero once the stream pauses longer than two servo times: one late
+  setpoint is bridged), ``t_left`` the time until the setpoint is due, ``τ = lookahead_time · 300 / gain`` (lookahead 0.1 s and gain 300 → τ = 0.1 s);
+  velocity and acceleration saturate at the joints' hardware limits (110 % of the profile's velocity,
+  300 % of its acceleration limits; the profile's limits are what planners use).
 * Stops decelerate every joint proportionally (a straight line in joint space) at the given rate: rad/s²
   for stopj (leading joint), m/s² for stopl (TCP speed).
 * Contact: spring-damper planes (the workpiece's near face, a table, or planes placed by a test hook);
@@ -46,6 +48,8 @@ log = logging.getLogger("fakes.ur.arm")
 __all__ = ["ContactPlane", "ArmNoise", "SimulatedArm", "MotionError"]
 
 PROTECTIVE_DECELERATION = 10.0  # rad/s², a category 2 stop
+HARDWARE_VELOCITY_FACTOR = 1.1  # the simulated joints saturate at 110 % of the profile's velocity limits
+HARDWARE_ACCELERATION_FACTOR = 3.0  # and at 300 % of its acceleration limits
 
 
 class MotionError(RuntimeError):
@@ -260,18 +264,31 @@ class Servo(Motion):
     lookahead: float = 0.1
     gain: float = 300.0
     v_hat: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    a_hat: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    streaming: bool = False
     since_update: float = 0.0
 
     def __post_init__(self) -> None:
         self.kind, self.finished = "servoj", False
 
     max_lag: float = 0.0  # largest |q − previous target| seen when a new target arrived (rad)
+    lags: list = field(default_factory=list)
+    late: int = 0  # setpoints that arrived more than 1.5 servo times after the previous one
 
     def retarget(self, q: np.ndarray, servo_time: float, lookahead: float, gain: float, q_now=None) -> None:
         if q_now is not None and self.since_update > 0:
-            self.max_lag = max(self.max_lag, float(np.max(np.abs(q_now - self.target))))
+            lag = float(np.max(np.abs(q_now - self.target)))
+            if lag > 2e-3:
+                log.debug("servo lag %.4f rad after %.4f s since the previous setpoint", lag, self.since_update)
+            self.max_lag = max(self.max_lag, lag)
+            self.lags.append(lag)
+            if self.since_update > 1.5 * self.servo_time:
+                self.late += 1
         if self.since_update > 0:
-            self.v_hat = (q - self.target) / max(self.since_update, 1e-4)
+            v_new = (q - self.target) / max(self.since_update, 1e-4)
+            self.a_hat = (v_new - self.v_hat) / max(self.since_update, 1e-4) if self.streaming else np.zeros(6)
+            self.v_hat = v_new
+            self.streaming = True
         self.target = q.copy()
         self.servo_time = servo_time if servo_time > 0 else self.servo_time
         self.lookahead = min(max(lookahead, 0.03), 0.2)
@@ -280,10 +297,14 @@ class Servo(Motion):
 
     def step(self, arm: "SimulatedArm", dt: float) -> np.ndarray:
         self.since_update += dt
-        if self.since_update > self.servo_time + dt * 0.5 + 1e-9:
-            self.v_hat = np.zeros(6)
+        if self.since_update > 2.0 * self.servo_time + dt * 0.5 + 1e-9:
+            self.v_hat = np.zeros(6)  # the stream paused (one late setpoint is bridged)
+            self.a_hat = np.zeros(6)
+            self.streaming = False
         tau = self.lookahead * 300.0 / self.gain
-        return self.v_hat + (self.target - arm.q) / max(tau, dt)
+        v_ff = self.v_hat + self.a_hat * (self.since_update - dt)  # extrapolated only across a late setpoint
+        error = self.target - (arm.q + v_ff * max(self.servo_time - self.since_update + dt, 0.0))
+        return v_ff + error / max(tau, dt)
 
 
 @dataclass
@@ -356,8 +377,9 @@ class SimulatedArm:
                  force_limit: float = 150.0):
         self.kin = kin
         self.limits = kin.profile.limits
-        self.qd_max = np.array(self.limits.velocity)
-        self.qdd_max = np.array(self.limits.acceleration)
+        # the joints' hardware limits: above the profile's (which planners use), as on a real arm
+        self.qd_max = np.array(self.limits.velocity) * HARDWARE_VELOCITY_FACTOR
+        self.qdd_max = np.array(self.limits.acceleration) * HARDWARE_ACCELERATION_FACTOR
         self.q = np.asarray(q0, dtype=float).copy()
         self.qd = np.zeros(6)
         self.qdd = np.zeros(6)

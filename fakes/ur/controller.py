@@ -108,7 +108,8 @@ class Controller:
         self.messages: list[str] = []
         self.counters: dict[str, int] = {"cycles": 0, "commands": 0, "unimplemented": 0, "protective_stops": 0}
         self.last_cmd = 0
-        self.servo_lag_max = 0.0  # servoJ tracking: largest lag behind the previous setpoint (rad)
+        self.servo_lags: list[float] = []  # servoJ tracking: lag behind the previous setpoint (rad)
+        self.servo_late = 0  # setpoints later than 1.5 servo times
 
     # -- log ----------------------------------------------------------------------------------------------
     def note(self, message: str, level: int = logging.INFO) -> None:
@@ -378,8 +379,15 @@ class Controller:
             q = self._d(0, 6) if cmd == 11 else self._ik(pose_to_matrix(self._d(0, 6)) @ arm.tcp_inv)
             if not isinstance(arm.motion, Servo):
                 arm.start(Servo(target=arm.q.copy()))
-            arm.motion.retarget(q, self._d(8), self._d(9), self._d(10), arm.q)
-            self.servo_lag_max = max(self.servo_lag_max, arm.motion.max_lag)
+            m = arm.motion
+            n = len(m.lags)
+            m.retarget(q, self._d(8), self._d(9), self._d(10), arm.q)
+            if len(m.lags) > n:
+                self.servo_lags.append(m.lags[-1])
+                if len(self.servo_lags) > 200000:
+                    del self.servo_lags[:100000]
+            self.servo_late += m.late
+            m.late = 0
         elif cmd in (15, 16):
             arm.stop(self._d(0), linear=cmd == 15 and isinstance(arm.motion, SpeedL))
             self.busy = _Busy(cmd, arm.motion)
@@ -517,6 +525,12 @@ class Controller:
                                "tool_temperature", "io_current", "euromap67_24V_voltage",
                                "euromap67_24V_current") else 0
 
+    def servo_stats(self) -> dict[str, float]:
+        lags = np.array(self.servo_lags) if self.servo_lags else np.zeros(1)
+        return {"setpoints": len(self.servo_lags), "late_setpoints": self.servo_late,
+                "lag_p50_rad": float(np.percentile(lags, 50)), "lag_p95_rad": float(np.percentile(lags, 95)),
+                "lag_max_rad": float(lags.max())}
+
     def ground_truth(self) -> dict[str, object]:
         arm = self.arm
         return {
@@ -525,7 +539,7 @@ class Controller:
             "tcp_pose": arm.tcp_pose.tolist(), "force_true": arm.force_true.tolist(), "motion": arm.motion.kind,
             "force_mode": arm.force_mode is not None, "robot_mode": self.robot_mode, "safety_mode": self.safety_mode,
             "runtime_state": self.runtime_state, "program": self.program_name, "watchdog_hz": self.watchdog_hz,
-            "fault": arm.fault, "servo_lag_max_rad": self.servo_lag_max, "planes": [p.as_dict() for p in arm.planes], "counters": dict(self.counters),
+            "fault": arm.fault, "servo": self.servo_stats(), "planes": [p.as_dict() for p in arm.planes], "counters": dict(self.counters),
             "messages": self.messages[-20:],
         }
 

@@ -534,7 +534,8 @@ class FakeUrServer:
             return None
         if op == "reset_stats":
             with self.lock:
-                core.servo_lag_max = 0.0
+                core.servo_lags.clear()
+                core.servo_late = 0
                 self.tick_stats.update({"late_cycles": 0, "max_lateness_s": 0.0})
             return None
         if op == "force_limit":

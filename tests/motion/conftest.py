@@ -53,7 +53,9 @@ class FakeUr:
 
 def start_fake(tmp_path: Path, profile: str = "ur10", extra: list[str] | None = None) -> FakeUr:
     host = _free_host()
-    log_path = tmp_path / f"fake-ur-{host}.log"
+    log_dir = Path(os.environ.get("CELLCTL_FAKE_LOG_DIR", tmp_path))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    log_path = log_dir / f"fake-ur-{host}.log"
     logf = open(log_path, "wb")
     proc = subprocess.Popen([sys.executable, "-m", "fakes.ur", "--host", host, "--profile", profile, *(extra or [])],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=logf)
@@ -105,6 +107,9 @@ def fake_ur_factory(tmp_path):
 
 
 def robot_config(fake: FakeUr, **overrides) -> RobotConfig:
+    """The arm's config for a fake.  The watchdog is 0.5 s here (the cell's 0.1 s is tested on its own):
+    this machine's 2 shared cores can stall a process for 0.1 s, which is not what these tests are about."""
+    overrides.setdefault("state_timeout_s", 0.5)
     cfg = RobotConfig(profile=fake.profile, host=fake.host, **overrides)
     cfg._spec = load_robot_profile(ROOT / "config" / "robots" / f"{fake.profile}.yaml")
     return cfg

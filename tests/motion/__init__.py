@@ -1,0 +1,1 @@
+"""Motion tests: the real ur_rtde against fakes/ur."""
