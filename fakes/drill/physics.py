@@ -172,8 +172,8 @@ class DrillModel:
             return max(0, min(65535, int(round(s.thrust * 10))))
         if name == "fault_code":
             return s.fault
-        if name == "heartbeat":
-            return int((now - s.heartbeat_t0) / 0.01) & 0xFFFF
+        if name == "heartbeat":  # counts physics time: a hung unit's heartbeat stops
+            return int((self._t - s.heartbeat_t0) / 0.01) & 0xFFFF
         raise AssertionError(name)
 
     def read_input(self, addr: int, count: int, now: float) -> list[int]:

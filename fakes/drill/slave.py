@@ -51,6 +51,7 @@ class DrillSlave:
                                 now=time.monotonic(), seed=seed)
         self._rng = random.Random(seed + 1)
         self._frozen = False
+        self._frozen_answers = False
         self._link_dead = False
         self._corrupt_next = 0
         self._garbage_next = 0
@@ -128,7 +129,7 @@ class DrillSlave:
 
     def _frame(self, frame: bytes, now: float) -> None:
         with self.lock:
-            if self._frozen:
+            if self._frozen and not self._frozen_answers:
                 return
             c = self.counters
             if len(frame) < 4:
@@ -142,7 +143,8 @@ class DrillSlave:
             if addr not in (0, self.slave_id):
                 c.other_address += 1
                 return
-            self.model.step(now)
+            if not self._frozen:
+                self.model.step(now)
             self.model.touch(now)
             answer = self._handle(frame[1:-2], now)
             if addr == 0:
@@ -207,9 +209,11 @@ class DrillSlave:
                 self.model.s.stalled = bool(on)
                 return time.monotonic()
 
-        def freeze(on: bool = True) -> None:
+        def freeze(on: bool = True, answer: bool = False) -> None:
+            """The unit hangs: physics and heartbeat stop; ``answer``: its Modbus stack still answers."""
             with self.lock:
                 self._frozen = bool(on)
+                self._frozen_answers = bool(answer)
 
         def kill_link(on: bool = True) -> None:
             self._link_dead = bool(on)

@@ -205,3 +205,17 @@ async def test_driver_opens_the_fakes_published_symlink_from_the_cell_config(tmp
     finally:
         stop_fake(f)
     assert not link.exists()  # the fake removes its link when it stops
+
+
+async def test_a_hung_unit_that_still_answers_is_found_by_its_heartbeat(drill_cfg, drill_fake):
+    u = ModbusDrillUnit(drill_cfg(link_timeout_s=0.15))
+    await u.connect()
+    try:
+        drill_fake.hooks("freeze", on=True, answer=True)
+        t0 = time.monotonic()
+        await await_until(lambda: u.health.fault, 1.0, "heartbeat fault")
+        assert "heartbeat register stopped counting" in u.health.fault
+        assert u.fault_seen_at - t0 <= 0.15 + 0.03
+        assert u.health.counters["poll_errors"] == 0  # every poll was answered
+    finally:
+        await u.close(safe=False)

@@ -160,3 +160,19 @@ def test_socketcand_config_needs_host_and_port(tmp_path):
         MandrelConfig(interface="socketcand", eds=EDS)
     with pytest.raises(ValueError, match="for interface socketcand only"):
         MandrelConfig(interface="socketcan", host="127.0.0.1", eds=EDS)
+
+
+async def test_cut_link_is_found_and_the_driver_closes_cleanly(mandrel_cfg, mandrel_fake):
+    mandrel = CanopenMandrel(mandrel_cfg(pdo_timeout_s=0.1))
+    await mandrel.connect()
+    try:
+        t0 = time.monotonic()
+        mandrel_fake.hooks("kill_link")
+        await await_until(lambda: mandrel.health.fault, 1.0, "link fault")
+        assert "no TPDO" in mandrel.health.fault and mandrel.fault_seen_at - t0 <= 0.1 + 0.03
+        with pytest.raises(MandrelFault):
+            await mandrel.extend(DEPTH)
+    finally:
+        t1 = time.monotonic()
+        await mandrel.close()
+        assert time.monotonic() - t1 < 2.0
