@@ -53,7 +53,7 @@ def _lattice(rng: np.random.Generator, n: int) -> NDArray[np.float64]:
     return lat / max(lat.std(), 1e-9)
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _noise(lat, x, y, cell, fp):
     """Zero-mean, unit-ish value noise at (x, y) metres; contrast fades when the footprint > cell."""
     mask = lat.shape[0] - 1  # power of two
@@ -77,12 +77,12 @@ def _noise(lat, x, y, cell, fp):
     return total
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _clip01(v):
     return 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
 
 
-@nb.njit(cache=True, fastmath=True, inline="always")
+@nb.njit(cache=True, fastmath=True, error_model="numpy", inline="always")
 def _table(t, dx, dy, dz, n2, inv_f, bg_z, table_lat, table_cell, bg_albedo, bg_texture):
     """Reflectance of the table where the ray meets it."""
     s2 = (bg_z - t[2]) / dz
@@ -158,8 +158,8 @@ def _render_py(idx, rays, R, t, inv_f, half_a, half_b, thick, bg_z, plate_lat, p
 
 # Serial by default: on a shared 2-core machine a parallel region waits for its slowest thread, which
 # was measured 3-10x slower than serial under load.  ``Renderer(threads=2)`` on a quiet machine.
-_render_serial = nb.njit(cache=True, fastmath=True)(_render_py)
-_render_parallel = nb.njit(cache=True, fastmath=True, parallel=True)(_render_py)
+_render_serial = nb.njit(cache=True, fastmath=True, error_model="numpy")(_render_py)
+_render_parallel = nb.njit(cache=True, fastmath=True, error_model="numpy", parallel=True)(_render_py)
 
 
 def _render_many_py(idx, rays, Rs, ts, inv_f, half_a, half_b, thick, bg_z, plate_lat, plate_cell, albedo,
@@ -171,7 +171,7 @@ def _render_many_py(idx, rays, Rs, ts, inv_f, half_a, half_b, thick, bg_z, plate
                        grid_y0, grid_cell, grid_nx, grid_ny, cell_start, cell_items, lux, dark, out[j])
 
 
-_render_many = nb.njit(cache=True, fastmath=True)(_render_many_py)
+_render_many = nb.njit(cache=True, fastmath=True, error_model="numpy")(_render_many_py)
 
 
 @dataclass

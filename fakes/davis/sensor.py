@@ -81,11 +81,11 @@ def _lowpass_py(idx, L0, L1, dt, lp, ref, c_on, c_off, leak, tau_k, tau_max, b_o
             ref[i] = r
 
 
-_lowpass_serial = nb.njit(cache=True, fastmath=True)(_lowpass_py)
-_lowpass_parallel = nb.njit(cache=True, fastmath=True, parallel=True)(_lowpass_py)
+_lowpass_serial = nb.njit(cache=True, fastmath=True, error_model="numpy")(_lowpass_py)
+_lowpass_parallel = nb.njit(cache=True, fastmath=True, error_model="numpy", parallel=True)(_lowpass_py)
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, fastmath=True, error_model="numpy")
 def _events_step(idx, ks, b_new, t0, dt, lp, ref, t_last, c_on, c_off, leak, refr, out_t, out_i, out_p, n, start):
     """Serial pass over firing pixels ``idx[ks[start:]]``; returns (n events written, next position)."""
     cap = out_t.shape[0]
@@ -139,7 +139,7 @@ def _events_step(idx, ks, b_new, t0, dt, lp, ref, t_last, c_on, c_off, leak, ref
     return n, ks.shape[0]
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, fastmath=True, error_model="numpy")
 def _sequence_kernel(idx, samples, t0, dt, lp, ref, t_last, c_on, c_off, leak, tau_k, tau_max, refr,
                      out_t, out_i, out_p, start):
     """Pixels ``idx[start:]`` through ``n`` equal sub-steps of ``samples`` (n + 1, m) in one call.

@@ -61,14 +61,30 @@ class RecordingSource:
 
 
 class LiveSimulatorSource:
-    """Advances a simulator to the elapsed wall time (``speed`` x real time)."""
+    """Advances a simulator to the elapsed wall time (``speed`` x real time).
 
-    def __init__(self, sim: EventSimulator, speed: float = 1.0) -> None:
+    It simulates in chunks of at least ``min_chunk_s`` (render steps are up to 5 ms long; 1 ms chunks
+    would force a full-frame render per packet).  When the simulator is slower than real time
+    (``bench/camera.py`` measures its real-time factor) the stream falls behind the wall clock:
+    timestamps stay the camera's, packets arrive late.
+    """
+
+    def __init__(self, sim: EventSimulator, speed: float = 1.0, min_chunk_s: float = 0.005,
+                 max_chunk_s: float = 0.02) -> None:
         self.sim = sim
         self.speed = speed
+        self.min_chunk_s = min_chunk_s
+        self.max_chunk_s = max_chunk_s
+        self._pending = sim.advance(1e-4)  # loads the compiled kernels before the first client
 
     def events_until(self, elapsed_s: float) -> NDArray:
-        return self.sim.advance(elapsed_s * self.speed)
+        target = elapsed_s * self.speed
+        if target - self.sim.t < self.min_chunk_s:
+            return np.zeros(0, dtype=EVENT_DTYPE)
+        ev = self.sim.advance(min(target, self.sim.t + self.max_chunk_s))  # behind: keep packets flowing
+        if self._pending is not None:
+            ev, self._pending = np.concatenate([self._pending, ev]), None
+        return ev
 
 
 def synthetic_events(rate_hz: float, duration_s: float, t0_us: int = 0, resolution: tuple[int, int] = (346, 260),
@@ -93,6 +109,7 @@ class ServerStats:
     send_errors: int = 0
     max_lag_s: float = 0.0  # how far the sender fell behind its packet schedule
     flood_events: int = 0
+    error: str | None = None  # the sender thread died of this
     per_client_events: list[int] = field(default_factory=list)
 
 
@@ -258,6 +275,15 @@ class DvStreamServer:
                 self.send_log.append((self._last_ts, time.monotonic()))
 
     def _send_loop(self) -> None:
+        try:
+            self._send_loop_inner()
+        except Exception as exc:  # a dead sender must be visible, not a silent stall
+            import traceback
+
+            self.stats.error = f"{type(exc).__name__}: {exc}"
+            traceback.print_exc()
+
+    def _send_loop_inner(self) -> None:
         if self.wait_for_client:
             while not self._stop.is_set() and not self.first_client.wait(0.05):
                 pass
@@ -357,14 +383,19 @@ def _make_source(spec):
     if kind == "events":
         _, events, t0_us = spec
         return RecordingSource(events, t0_us=t0_us)
+    if kind == "simulator":  # ("simulator", scene, camera, trajectory, seed[, speed]); trajectory picklable
+        _, scene, camera, trajectory, seed, *rest = spec
+        return LiveSimulatorSource(EventSimulator(scene, camera, trajectory, seed=seed), *rest)
     raise ValueError(f"unknown event source spec {kind!r}")
 
 
 class ServerProcess:
     """A :class:`DvStreamServer` in its own process (as a real camera is: no GIL shared with the daemon).
 
-    ``source``: ``None``, ``("synthetic", rate_hz, duration_s, t0_us, seed)`` or
-    ``("events", array, t0_us)``.  The hooks are forwarded to the child.
+    ``source``: ``None``, ``("synthetic", rate_hz, duration_s, t0_us, seed)``, ``("events", array, t0_us)``
+    or ``("simulator", scene, camera, trajectory, seed[, speed])`` (live simulation; the trajectory must
+    be picklable, e.g. a module-level function or a dataclass with ``__call__``).  The hooks are
+    forwarded to the child.
     """
 
     def __init__(self, source=None, start_timeout_s: float = 30.0, **server_kw) -> None:

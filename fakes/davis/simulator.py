@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -40,6 +41,34 @@ class StepConfig:
     min_step_s: float = 10e-6
     noise_rate_update_s: float = 0.01
     threads: int = 1  # numba threads for the full-frame kernels (serial is faster on a loaded machine)
+
+
+@nb.njit(cache=True)
+def _classify(L0, L1, max_dlog, n_levels, order, offsets):
+    """Counting sort of pixels by refinement level: 0 = none, lev = 2**lev sub-steps (capped)."""
+    n = L0.shape[0]
+    lev = np.empty(n, dtype=np.int8)
+    counts = np.zeros(n_levels + 1, dtype=np.int64)
+    for i in range(n):
+        d = abs(L1[i] - L0[i]) / max_dlog
+        if d <= 1.0:
+            k = 0
+        else:
+            k = 1
+            m = 2.0
+            while m < d and k < n_levels:
+                m *= 2.0
+                k += 1
+        lev[i] = k
+        counts[k] += 1
+    offsets[0] = 0
+    for k in range(n_levels + 1):
+        offsets[k + 1] = offsets[k] + counts[k]
+    pos = offsets[:-1].copy()
+    for i in range(n):
+        k = lev[i]
+        order[pos[k]] = i
+        pos[k] += 1
 
 
 def empty_events(n: int = 0) -> NDArray:
@@ -76,6 +105,8 @@ class EventSimulator:
         self.step_poses: list[NDArray[np.float64]] = [self.pose]
         self.n_render_steps = 0
         self.n_pixel_renders = 0
+        self._order = np.empty(self.renderer.n_pixels, dtype=np.int64)
+        self._offsets = np.zeros(int(np.log2(_SUB)) + 2, dtype=np.int64)
 
     def _poses(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
         P = np.asarray(self.trajectory(np.asarray(t, dtype=float)), dtype=float)
@@ -114,17 +145,18 @@ class EventSimulator:
         L1 = r.render(poses[-1])
         self.n_render_steps += 1
         self.n_pixel_renders += r.n_pixels
-        dL = np.abs(L1 - self.L)
         max_dlog = self.steps.max_dlog_fraction * self.params.contrast_threshold
-        nsub = np.ceil(dL / max_dlog)
+        n_levels = int(np.log2(_SUB))
+        _classify(self.L, L1, max_dlog, n_levels, self._order, self._offsets)
+        order, off = self._order, self._offsets
         parts = []
-        refine = nsub >= 2
-        if refine.any():
-            levels = np.minimum(np.ceil(np.log2(np.maximum(nsub, 1.0))), np.log2(_SUB)).astype(np.int64)
-            rest = np.nonzero(~refine)[0]
+        if off[1] == r.n_pixels:
+            parts.append(sens.step(r.all_idx, self.L, L1, t0, dt))
+        else:
+            rest = order[off[0]:off[1]]
             parts.append(sens.step(rest, self.L[rest], L1[rest], t0, dt))
-            for lev in range(1, int(np.log2(_SUB)) + 1):
-                idx = np.nonzero(refine & (levels == lev))[0]
+            for lev in range(1, n_levels + 1):
+                idx = order[off[lev]:off[lev + 1]]
                 if idx.size == 0:
                     continue
                 n = 2 ** lev
@@ -134,8 +166,6 @@ class EventSimulator:
                 r.render_many(poses[np.arange(1, n) * (_SUB // n) - 1], idx, samples[1:n])
                 self.n_pixel_renders += idx.size * (n - 1)
                 parts.append(sens.step_sequence(idx, samples, t0, dt))
-        else:
-            parts.append(sens.step(r.all_idx, self.L, L1, t0, dt))
         parts.append(sens.noise(t0, dt))
         self.L = L1
         self.t = t0 + dt
