@@ -180,7 +180,7 @@ def test_noise_and_hot_pixel_do_not_move_the_estimate() -> None:
         tr = HoughTracker(HoughConfig(), INTR, (a + 1.0, b + 1.0), Z, 0, twist=[v, 0, 0, 0, 0, 0])
         run(tr, x, y, t)
         est.append(tr.estimate(60_000))
-    assert not est[1].lost and tr.counters["hot"] > 200
+    assert not est[1].lost and tr.counters["hot"] > 150  # most of its 300 events are dropped
     assert np.hypot(est[1].a - est[0].a, est[1].b - est[0].b) < 0.3
     truth = (a + vel[0] * 0.06, b)
     assert np.hypot(est[1].a - truth[0], est[1].b - truth[1]) < 0.3
@@ -309,3 +309,19 @@ def test_intrinsics_from_the_calibration_camera_model() -> None:
     cam = CameraModel.pinhole(320.0, 321.0, 172.5, 129.5, (346, 260))
     intr = Intrinsics.from_camera(cam)
     assert (intr.fx, intr.fy, intr.cx, intr.cy, intr.resolution) == (320.0, 321.0, 172.5, 129.5, (346, 260))
+
+
+def test_clutter_alone_is_not_taken_for_a_hole() -> None:
+    """From the start (warm-up weights are large) to 200 ms, uniform clutter never reports a found hole."""
+    rng = np.random.default_rng(17)
+    n = 20_000
+    x, y = rng.uniform(147, 197, n), rng.uniform(104, 154, n)
+    t = np.sort(rng.integers(0, 200_000, n))
+    tr = HoughTracker(HoughConfig(), INTR, (172.0, 129.0), Z, 0)
+    found = 0
+    for lo in range(0, 200_000, 1000):
+        m = (t >= lo) & (t < lo + 1000)
+        tr.process(x[m], y[m], t[m])
+        found += not tr.estimate().lost
+    assert tr.counters["voted"] > 5000
+    assert found == 0

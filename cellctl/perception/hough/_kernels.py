@@ -30,8 +30,8 @@ N_INT_STATE = 7
 # --- configuration vector --------------------------------------------------------------------------
 (C_BIN, C_RBIN, C_H, C_W, C_TAU_US, C_HOT, C_PERIOD_US, C_Q_POS, C_Q_REL, C_Q_R, C_SEL_PX,
  C_SEL_LOST_PX, C_CONF_LOST, C_CONF_FOUND, C_IDEAL, C_FX, C_FY, C_CX, C_CY, C_WARP, C_LATENCY_US,
- C_R_MIN, C_RECENTRE, C_HOLE_R_M, C_R_SIGMA) = range(25)
-N_CONFIG = 25
+ C_R_MIN, C_RECENTRE, C_HOLE_R_M, C_R_SIGMA, C_WARMUP) = range(26)
+N_CONFIG = 26
 # --- motion vector: camera twist in C [vx, vy, vz, wx, wy, wz] and depth Z ---------------------------
 M_Z = 6
 N_MOTION = 7
@@ -417,7 +417,9 @@ def run_events(A, tmp, st, si, cfg, motion, xs, ys, ts, pix_last, pix_count, buf
                     si[N_HOT] += 1
                     continue
                 omega = 1.0 / c
-        amount = w * omega * total
+        # warm-up: the first votes average (weight 1/(n+1)) until the memory is full, then w
+        w_n = max(w, 1.0 / (si[N_VOTED] + 1.0)) if cfg[C_WARMUP] > 0.0 else w
+        amount = w_n * omega * total
         m = vote_event(A, a0, b0, r0, bin_, rbin, h, u, v, amount)
         if m > 0.0:
             new_total = total + amount * m
@@ -431,9 +433,9 @@ def run_events(A, tmp, st, si, cfg, motion, xs, ys, ts, pix_last, pix_count, buf
                 buf[0, pos] = u - st[CUM_U]
                 buf[1, pos] = v - st[CUM_V]
                 buf[2, pos] = st[RDOT] * dt + st[CUM_R]
-                buf[3, pos] = math.log(omega) + st[LOG_G]  # log of the weight relative to w
+                buf[3, pos] = math.log(w_n * omega / w) + st[LOG_G]  # log of the weight relative to w
                 si[BUF_POS] += 1
-            st[LOG_G] += math.log1p(w * omega * m)
+            st[LOG_G] += math.log1p(w_n * omega * m)
             if total > 1e200:
                 A /= total
                 total = 1.0

@@ -80,6 +80,7 @@ class HoughConfig:
     radius_bin_px: float = 0.5
     vote_halfwidth_px: float = 0.75      # h of the vote kernel K(d/h)
     memory_events: float = 500.0         # 1/w: forgetting per (full-ring) vote
+    warm_up: bool = True                 # first votes weigh 1/(n+1) (a running mean) until 1/(n+1) < w
     pixel_tau_us: float = 20_000.0       # per-pixel count decay; 0 disables the pixel weight
     hot_pixel_count: float = 30.0        # a pixel with more recent events than this is ignored
     period_us: int = 1000                # prediction step (paper: 100 Hz)
@@ -237,6 +238,7 @@ class HoughTracker:
         cfg[K.C_RECENTRE] = c.recentre_cells
         cfg[K.C_HOLE_R_M] = 0.5 * c.hole_diameter_m
         cfg[K.C_R_SIGMA] = c.radius_prior_sigma_px
+        cfg[K.C_WARMUP] = 1.0 if c.warm_up else 0.0
         cfg[K.C_IDEAL] = 2.0  # placeholder for the ideal-circle run below
         cfg[K.C_IDEAL] = self._ideal_contrast()
         self._last_t = int(t0_us)
