@@ -8,6 +8,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -39,34 +40,48 @@ def write_config(tmp: Path, *, host: str = "127.0.0.2", api: dict[str, Any] | No
 
 
 class NotifySocket:
-    """A datagram socket standing in for systemd's ``$NOTIFY_SOCKET``."""
+    """A datagram socket standing in for systemd's ``$NOTIFY_SOCKET``, read continuously as systemd does
+    (an unread AF_UNIX datagram queue holds only ``net.unix.max_dgram_qlen`` messages)."""
 
     def __init__(self, path: Path):
         self.path = path
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         self.sock.bind(str(path))
+        self.sock.settimeout(0.1)
         self.messages: list[dict[str, str]] = []
+        self._lock = threading.Lock()
+        self._closed = False
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        while not self._closed:
+            try:
+                data = self.sock.recv(65536).decode()
+            except socket.timeout:
+                continue
+            except OSError:
+                return
+            with self._lock:
+                self.messages.append(dict(line.split("=", 1) for line in data.split("\n") if "=" in line))
 
     def drain(self, timeout: float = 0.0) -> list[dict[str, str]]:
-        self.sock.settimeout(timeout if timeout > 0 else 0.001)
-        try:
-            while True:
-                data = self.sock.recv(65536).decode()
-                self.messages.append(dict(line.split("=", 1) for line in data.split("\n") if "=" in line))
-                self.sock.settimeout(0.001)
-        except (socket.timeout, BlockingIOError):
-            pass
-        return self.messages
+        if timeout > 0:
+            time.sleep(timeout)
+        with self._lock:
+            return list(self.messages)
 
     def wait_for(self, key: str, value: str | None = None, timeout: float = 10.0) -> dict[str, str]:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            for m in self.drain(0.05):
+            for m in self.drain(0.02):
                 if key in m and (value is None or m[key] == value):
                     return m
         raise AssertionError(f"no {key}={value} on the notify socket within {timeout} s; got {self.messages}")
 
     def close(self) -> None:
+        self._closed = True
+        self._thread.join(1.0)
         self.sock.close()
 
 

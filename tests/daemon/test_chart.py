@@ -217,3 +217,22 @@ def test_the_chart_can_be_drawn():
 
     text = MermaidGraphMachine(CellChart)()
     assert "state \"Job\" as job {" in text and "paused --> job : Resume [cause_cleared]" in text
+
+
+def test_cartesian_waypoints_are_solved_from_the_previous_joints(robot_profile):
+    from cellctl.fsm.job import JobError, load_job, plan_motion_job
+    from cellctl.kinematics import UrKinematics
+
+    from .conftest import REPO
+
+    kin = UrKinematics(robot_profile)
+    job = load_job(REPO / "config" / "jobs" / "commissioning.yaml")
+    plan = plan_motion_job(job, robot_profile, np.array(HOME), kin)
+    moves = [s for s in plan.steps if s.kind == "move"]
+    assert len(moves) == len(job.waypoints)
+    np.testing.assert_allclose(kin.fk(moves[2].q), job.waypoints[2].pose.matrix, atol=1e-6)
+    far = job.model_copy(update={"waypoints": [job.waypoints[0].model_copy(
+        update={"joints": None, "pose": job.waypoints[2].pose.model_copy(update={"translation": [3.0, 0.0, 0.5]})})]})
+    with pytest.raises(JobError) as exc:
+        plan_motion_job(far, robot_profile, np.array(HOME), kin)
+    assert exc.value.issues[0].path == "waypoints[0].pose"

@@ -173,6 +173,21 @@ def test_protective_stop_suspends_and_resume_works_only_after_it_is_cleared(cell
     assert rec["status"] == "completed", rec
 
 
+def test_cli_watch_follows_a_job_until_idle(cell):
+    d, fake, tmp = cell
+    wait_status(d, lambda s: s["state"] == "idle", 10.0)
+    job_id = start(d, job_file(tmp, n=2, delta=0.1))
+    at_move(d, job_id, 0)
+    r = cli("watch", "--until", "idle", "--json", "--socket", d.socket, timeout=60)
+    assert r.returncode == 0, r.stderr
+    notes = [json.loads(line) for line in r.stdout.splitlines()]
+    kinds = [n["kind"] for n in notes]
+    assert kinds[0] == "status" and "progress" in kinds and notes[-1] == {**notes[-1], "kind": "state", "state": "idle"}
+    assert any(n["kind"] == "job" and n["status"] == "completed" for n in notes)
+    human = cli("watch", "--count", "1", "--socket", d.socket, timeout=30)
+    assert human.returncode == 0 and "state:" in human.stdout and "idle" in human.stdout
+
+
 def test_sigkill_mid_job_then_restart_shows_it_interrupted_and_does_not_move(tmp_path):
     fake = FakeController(tmp_path)
     try:

@@ -58,3 +58,32 @@ async def test_a_slow_watcher_is_told_what_it_missed():
     bus.publish("progress", i=20)
     assert (await slow.get()).data["i"] == 20
     assert [(await fast.get()).data["i"] for _ in range(20)] == list(range(20))
+
+
+def test_watchdog_is_withheld_while_the_loop_lags(tmp_path, monkeypatch):
+    from cellctl.config import load_cell_config
+    from cellctl.daemon import Daemon, DaemonOptions, _UnavailableArm
+    from cellctl.journal import Journal
+
+    from .proc import write_config
+
+    path = str(tmp_path / "notify.sock")
+    rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    rx.bind(path)
+    rx.settimeout(0.5)
+    monkeypatch.setenv("NOTIFY_SOCKET", path)
+    cfg = load_cell_config(write_config(tmp_path))
+    j = Journal(tmp_path / "j.sqlite")
+    d = Daemon(cfg, j, tmp_path / "cell.yaml", DaemonOptions(loop_lag_limit_s=0.1), arm=_UnavailableArm("none"))
+    d._watchdog_interval = 0.0
+    d.monitor.samples.extend([0.001] * 20)
+    d._tick(0.001)
+    assert rx.recv(100) == b"WATCHDOG=1" and d.watchdog_sent == 1
+    d.monitor.samples.append(0.3)  # one late timer: the loop is not healthy
+    d._tick(0.3)
+    assert d.watchdog_withheld == 1 and d.watchdog_sent == 1
+    d.monitor.samples.extend([0.001] * 20)  # healthy again
+    d._tick(0.001)
+    assert rx.recv(100) == b"WATCHDOG=1" and d.watchdog_sent == 2
+    j.close()
+    rx.close()
