@@ -236,3 +236,12 @@ def test_cartesian_waypoints_are_solved_from_the_previous_joints(robot_profile):
     with pytest.raises(JobError) as exc:
         plan_motion_job(far, robot_profile, np.array(HOME), kin)
     assert exc.value.issues[0].path == "waypoints[0].pose"
+
+
+def test_the_diagram_in_the_docs_is_the_current_chart():
+    from cellctl.fsm.diagram import chart_mermaid
+
+    from .conftest import REPO
+
+    doc = (REPO / "docs" / "daemon.md").read_text()
+    assert chart_mermaid().strip() in doc, "docs/daemon.md: regenerate with python -m cellctl.fsm.diagram"
