@@ -189,9 +189,9 @@ class ModbusDrillUnit:
             next_t += period
             try:
                 await self._poll_once()
-            except (ModbusException, DeviceFault, OSError) as e:
+            except Exception as e:  # noqa: BLE001 - counted and reported by the watchdog (link fault)
                 self.health.counters["poll_errors"] += 1
-                self._last_error = str(e)
+                self._last_error = f"{type(e).__name__}: {e}"
             delay = next_t - time.monotonic()
             if delay < 0:
                 next_t = time.monotonic()

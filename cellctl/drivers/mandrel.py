@@ -264,7 +264,8 @@ class CanopenMandrel:
     def _heartbeat(self, state: int, t: float) -> None:
         self._t_hb, prev, self._nmt = t, self._nmt, state
         self.health.counters["heartbeats"] += 1
-        if self.health.connected and prev == 5 and state != 5 and self._fault is None:
+        # a boot-up (state 0) once connected, or leaving OPERATIONAL after being in it: the node was reset/stopped
+        if self.health.connected and (state == 0 or (prev == 5 and state != 5)) and self._fault is None:
             self._set_fault(f"{self.name}: node left OPERATIONAL (heartbeat state {state}: "
                             f"{canopen.nmt.NMT_STATES.get(state, '?')}), it was reset or stopped", 0)
         self._notify()

@@ -233,6 +233,10 @@ class MandrelNode:
                 self.physics.s.slip_hook = bool(on)
                 return time.monotonic()
 
+        def reboot() -> None:
+            """A power glitch: the node resets (boot-up message, PRE-OPERATIONAL, 402 state lost)."""
+            self._on_nmt(0, bytes([0x81, self.node.id]), time.time())
+
         def overcurrent() -> None:
             with self.lock:
                 self.physics.set_fault(EMCY_OVERCURRENT, "motor overcurrent (hook)")

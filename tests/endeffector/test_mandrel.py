@@ -66,6 +66,20 @@ async def test_misaligned_mandrel_jams_with_a_clear_fault(mandrel, mandrel_fake)
     mandrel_fake.hooks("place_tool", offset_m=[cap - 0.05e-3, 0.0])
     r = await mandrel.extend(DEPTH, insertion_force_limit_n=30)
     assert r.position_m == pytest.approx(DEPTH, abs=2e-5) and r.peak_insertion_force_n > 5  # guided in
+    # an obstruction in the bore jams even an aligned mandrel
+    await mandrel.retract()
+    mandrel_fake.hooks("place_tool", offset_m=[0.0, 0.0])
+    mandrel_fake.hooks("jam", on=True)
+    with pytest.raises(MandrelFault, match="EMCY 0xFF01"):
+        await mandrel.extend(DEPTH)
+
+
+async def test_a_node_reset_is_a_fault(mandrel, mandrel_fake):
+    mandrel_fake.hooks("reboot")
+    await await_until(lambda: mandrel.health.fault, 1.0, "fault after the node reset")
+    assert "node left OPERATIONAL" in mandrel.health.fault
+    with pytest.raises(MandrelFault, match="left OPERATIONAL"):
+        await mandrel.extend(DEPTH)
 
 
 async def test_heartbeat_loss_is_detected_after_three_periods(mandrel_cfg, mandrel_fake):
