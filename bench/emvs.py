@@ -28,6 +28,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -117,14 +118,16 @@ def evaluate(res, truth_B: np.ndarray, true_normal: np.ndarray) -> dict:
 
 def run_method(name, u, v, t, track, camera, truth_B, normal, cfg) -> dict:
     out: dict = {"method": name, "n_in": int(u.size)}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         res = localize_workpiece(u, v, t, track, camera.K, camera.resolution, cfg)
     except LocalizationError as exc:
         out.update({"fail": str(exc), "found": 0, "spurious": 0, "D_mm": None,
-                    "time_s": time.perf_counter() - t0})
+                    "time_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0})
         return out
     out["time_s"] = time.perf_counter() - t0
+    out["cpu_s"] = time.process_time() - c0
+    out["latency_ms"] = res.latency / 1e3
     out.update(evaluate(res, truth_B, normal))
     return out
 
@@ -167,16 +170,22 @@ def timing_case(camera, cfg, seed: int, repeats: int = 5) -> dict:
     ev = rec.events
     u, v = undistort(camera, ev["x"], ev["y"])
     track = PoseTrack.from_poses(rec.gt_t_us, rec.gt_B_T_C)
-    times, stages = [], []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        res = localize_workpiece(u, v, ev["timestamp"], track, camera.K, camera.resolution, cfg)
-        times.append(time.perf_counter() - t0)
-        stages.append(res.timings)
-    med = float(np.median(times))
-    st = {k: float(np.median([s[k] for s in stages])) for k in stages[0]}
-    return {"events": int(ev.size), "turns": turns, "median_s": med, "p_max_s": float(np.max(times)),
-            "events_per_s": ev.size / med, "stages_median_s": st, "holes": len(res.holes)}
+    out = {"events": int(ev.size), "turns": turns}
+    for label, c in (("auto_latency", cfg), ("known_latency", replace(cfg, event_latency=1350.0))):
+        times, cpus, stages = [], [], []
+        for _ in range(repeats):
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = localize_workpiece(u, v, ev["timestamp"], track, camera.K, camera.resolution, c)
+            times.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
+            stages.append(res.timings)
+        med = float(np.median(times))
+        out[label] = {"median_s": med, "max_s": float(np.max(times)), "cpu_median_s": float(np.median(cpus)),
+                      "events_per_s": ev.size / med,
+                      "stages_median_s": {k: float(np.median([s[k] for s in stages])) for k in stages[0]},
+                      "holes": len(res.holes)}
+    out["load_avg_1min"] = os.getloadavg()[0]
+    return out
 
 
 def fmt(x, spec=".2f", none="—"):
@@ -220,23 +229,28 @@ def main() -> None:
         print("".join(row) + "|")
     print("\nDetails per case (events): D with rim-circle centres vs. the paper's DLT points, plate normal "
           "error, mean diameter error, localization time, events in")
-    print("| v_max | lux | D (mm) | max d (mm) | D_DLT (mm) | normal (deg) | diam err (mm) | time (s) | events |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| v_max | lux | D (mm) | max d (mm) | D_DLT (mm) | normal (deg) | diam err (mm) | latency (ms) "
+          "| wall (s) | cpu (s) | events |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for c in cases:
         e = c["events"]
         print(f"| {c['v_max']} | {c['lux']:.0f} | {fmt(e.get('D_mm'))} | {fmt(e.get('d_max_mm'))} | "
               f"{fmt(e.get('D_dlt_mm'))} | {fmt(e.get('normal_err_deg'), '.3f')} | "
-              f"{fmt(e.get('diameter_err_mm'))} | {fmt(e.get('time_s'), '.3f')} | {e['n_in']} |")
+              f"{fmt(e.get('diameter_err_mm'))} | {fmt(e.get('latency_ms'), '.1f')} | "
+              f"{fmt(e.get('time_s'), '.3f')} | {fmt(e.get('cpu_s'), '.3f')} | {e['n_in']} |")
     print("\nFrames: exposure, frames, Canny edge pixels, result")
     for c in cases:
         f = c["frames"]
         print(f"  v={c['v_max']} {c['lux']:.0f} lx: exposure {c['exposure_us']} us, {c['n_frames']} frames, "
               f"{f['n_in']} edge px, D={fmt(f.get('D_mm'))} mm, DLT {fmt(f.get('D_dlt_mm'))} mm"
               f"{', FAIL: ' + f['fail'] if 'fail' in f else ''}")
-    print(f"\nTiming (one core): {timing['events']} events ({timing['turns']:.0f} turns at 0.3 m/s, 400 lx): "
-          f"median {timing['median_s']:.3f} s, max {timing['p_max_s']:.3f} s of 5 runs, "
-          f"{timing['events_per_s'] / 1e6:.2f} M events/s, {timing['holes']} holes")
-    print("  stages (median s): " + ", ".join(f"{k} {v:.3f}" for k, v in timing["stages_median_s"].items()))
+    print(f"\nTiming (one core, load average {timing['load_avg_1min']:.1f} on this shared 2-core machine): "
+          f"{timing['events']} events ({timing['turns']:.0f} turns at 0.3 m/s, 400 lx)")
+    for label in ("auto_latency", "known_latency"):
+        r = timing[label]
+        print(f"  {label}: median {r['median_s']:.3f} s wall (max {r['max_s']:.3f}), "
+              f"{r['cpu_median_s']:.3f} s cpu, {r['events_per_s'] / 1e6:.2f} M events/s, {r['holes']} holes")
+        print("    stages (median s): " + ", ".join(f"{k} {v:.3f}" for k, v in r["stages_median_s"].items()))
     (OUT / "emvs.json").write_text(json.dumps({"cases": cases, "timing": timing}, indent=1))
     print(f"\nwrote {OUT / 'emvs.json'}")
 

@@ -8,8 +8,9 @@ normal ``n`` (the plate's, held fixed), radius ``r``.  Each ray ``(C_k, d_k)`` m
 The depth of ``c`` along ``n`` is observed through parallax: at the wrong depth the intersections of
 different views do not fall on one circle.
 
-Solved by Gauss–Newton with Huber weights (IRLS), analytic Jacobian, a small Levenberg damping; the
-formal covariance is ``σ̂² (JᵀWJ)⁻¹``.  Shape statistics (angular coverage, balance, relative residual)
+Solved by Gauss–Newton with Cauchy weights (IRLS; the scale is the larger of the expected noise and
+the residuals' MAD), analytic Jacobian, a small Levenberg damping and a trust region; the formal
+covariance is ``σ̂² (JᵀWJ)⁻¹``.  Shape statistics (angular coverage, balance, relative residual)
 tell a hole from a piece of straight edge or a corner.
 """
 
@@ -67,11 +68,12 @@ def _intersections(C: Array, d: Array, c: Array, n: Array) -> tuple[Array, Array
 
 def fit_rim_circle(centres: ArrayLike, directions: ArrayLike, centre0: ArrayLike, normal: ArrayLike,
                    scale: float, radius0: float | None = None, iterations: int = 30,
-                   n_sectors: int = 12, outer_limit: float | None = None) -> RimFit:
+                   n_sectors: int = 12, outer_limit: float | None = None, fix_depth: bool = False) -> RimFit:
     """Fit a circle (centre, radius) with fixed normal to rays ``(C_k, d_k)`` (module docstring).
 
-    ``scale`` (m) is the expected residual of a good ray (about a pixel's footprint); it sets the Huber
-    threshold (1.5 × scale) and the inlier gate (3 × scale).  ``outer_limit`` (m from the centre, the
+    ``scale`` (m) is the expected residual of a good ray (about a pixel's footprint); it is the floor of
+    the robust weights' scale and sets the inlier gate (3 × scale).  ``fix_depth`` keeps the centre on
+    the plane through ``centre0`` (a circle in a known plane: 3 unknowns instead of 4).  ``outer_limit`` (m from the centre, the
     cluster's gate) bounds the band outside the rim used for ``ring_contrast``: a rim has its rays on a
     thin ring and few just outside it (the plate); a cluster of unrelated rays fills its gate evenly.
     """
@@ -92,27 +94,38 @@ def fit_rim_circle(centres: ArrayLike, directions: ArrayLike, centre0: ArrayLike
     p, dn = _intersections(C, d, c, n)
     rho = np.linalg.norm(p, axis=1)
     r = float(np.median(rho)) if radius0 is None else float(radius0)
-    k = 1.5 * scale
+    r_start = max(r, scale)
     lam = 1e-6
     converged = False
-    for _ in range(iterations):
+    k = 1.5 * scale
+    for it in range(iterations):
         p, dn = _intersections(C, d, c, n)
         rho = np.maximum(np.linalg.norm(p, axis=1), 1e-12)
         res = rho - r
+        # robust scale: never below the expected noise, grows with blur (dim light) but not with outliers
+        k = 1.5 * max(scale, 1.4826 * float(np.median(np.abs(res))))
         ph = p / rho[:, None]
         Jc = -ph + ((ph * d).sum(axis=1) / dn)[:, None] * n[None, :]
         J = np.concatenate([Jc, -np.ones((C.shape[0], 1))], axis=1)
-        a = np.abs(res)
-        w = np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
+        w = 1.0 / (1.0 + (res / k) ** 2)  # Cauchy: rays far off the rim (noise, texture) fade out
+        if fix_depth:
+            Jc = Jc - np.outer(Jc @ n, n)  # no motion along the normal
+            J = np.concatenate([Jc, -np.ones((C.shape[0], 1))], axis=1)
         H = J.T @ (w[:, None] * J)
         g = J.T @ (w * res)
-        H_d = H + lam * np.trace(H) / 4 * np.eye(4)
+        H_d = H + lam * np.trace(H) / 4 * np.eye(4) + (np.outer(np.r_[n, 0.0], np.r_[n, 0.0]) * np.trace(H)
+                                                        if fix_depth else 0.0)
         try:
             step = -np.linalg.solve(H_d, g)
         except np.linalg.LinAlgError:
             break
+        # trust region: the centre moves at most half the starting radius, the radius a quarter of it
+        sc = np.linalg.norm(step[:3])
+        if sc > 0.5 * r_start:
+            step[:3] *= 0.5 * r_start / sc
+        step[3] = float(np.clip(step[3], -0.25 * r_start, 0.25 * r_start))
         c = c + step[:3]
-        r = r + float(step[3])
+        r = max(r + float(step[3]), 0.1 * r_start)
         if np.linalg.norm(step) < 1e-7:
             converged = True
             break
@@ -120,11 +133,16 @@ def fit_rim_circle(centres: ArrayLike, directions: ArrayLike, centre0: ArrayLike
     rho = np.maximum(np.linalg.norm(p, axis=1), 1e-12)
     res = rho - r
     a = np.abs(res)
-    w = np.where(a <= k, 1.0, k / np.maximum(a, 1e-300))
+    w = 1.0 / (1.0 + (res / k) ** 2)
     ph = p / rho[:, None]
     Jc = -ph + ((ph * d).sum(axis=1) / dn)[:, None] * n[None, :]
     J = np.concatenate([Jc, -np.ones((C.shape[0], 1))], axis=1)
+    if fix_depth:
+        Jc = Jc - np.outer(Jc @ n, n)
+        J = np.concatenate([Jc, -np.ones((C.shape[0], 1))], axis=1)
     H = J.T @ (w[:, None] * J)
+    if fix_depth:
+        H = H + np.outer(np.r_[n, 0.0], np.r_[n, 0.0]) * np.trace(H) * 1e6  # depth known: ~zero variance
     sig2 = float((w * res * res).sum() / max(w.sum() - 4.0, 1.0))
     try:
         cov = sig2 * np.linalg.inv(H)
@@ -150,3 +168,4 @@ def fit_rim_circle(centres: ArrayLike, directions: ArrayLike, centre0: ArrayLike
     return RimFit(centre=c, radius=abs(r), normal=n, cov=cov, rms=mad, n_rays=int(C.shape[0]),
                   n_inliers=int(inl.sum()), sectors=sectors, balance=balance, converged=converged,
                   ring_contrast=float(contrast))
+

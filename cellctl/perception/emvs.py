@@ -40,6 +40,9 @@ __all__ = [
     "DsiPeak",
     "event_rays",
     "gate_events",
+    "dsi_focus",
+    "estimate_event_latency",
+    "first_events",
 ]
 
 Array = NDArray[np.float64]
@@ -398,19 +401,26 @@ class DisparitySpaceImage:
         return conf, 1.0 / iz
 
     def peaks(self, blob_sigma_px: float, min_separation_px: float, min_density: float,
-              min_roundness: float = 0.25, max_peaks: int = 64) -> list[DsiPeak]:
+              min_roundness: float = 0.25, max_peaks: int = 64, shape_sigma_px: float | None = None,
+              order_by: str = "density") -> list[DsiPeak]:
         """Local maxima of the smoothed confidence map that look like blobs (not ridges), strongest first.
 
-        ``blob_sigma_px`` is the smoothing scale (about a hole's radius in reference pixels); the
-        roundness test uses the eigenvalues of the Hessian at that scale (a ridge has one near zero).
+        ``blob_sigma_px`` smooths the map for the maxima; the blob test uses the eigenvalues of the
+        Hessian at ``shape_sigma_px`` (default: the same; about a hole's radius or a little more): a
+        ridge has one near zero, so ``roundness = λ_small / λ_large`` is near 0 on an edge and near 1 on
+        a round blob.  ``order_by``: ``"density"`` (smoothed confidence) or ``"strength"`` (−λ_large at
+        the shape scale, a blob detector's response).
         """
+        if order_by not in ("density", "strength"):
+            raise ValueError(f"peaks: order_by must be 'density' or 'strength', got {order_by!r}")
         conf, depth = self.confidence_map()
         s = gaussian_filter(conf, blob_sigma_px)
-        hxx = gaussian_filter(conf, blob_sigma_px, order=(0, 2))
-        hyy = gaussian_filter(conf, blob_sigma_px, order=(2, 0))
-        hxy = gaussian_filter(conf, blob_sigma_px, order=(1, 1))
+        sg = blob_sigma_px if shape_sigma_px is None else shape_sigma_px
+        hxx = gaussian_filter(conf, sg, order=(0, 2))
+        hyy = gaussian_filter(conf, sg, order=(2, 0))
+        hxy = gaussian_filter(conf, sg, order=(1, 1))
         size = max(3, int(2 * round(min_separation_px) + 1))
-        is_max = (s == maximum_filter(s, size=size, mode="constant")) & (s >= min_density)
+        is_max = (s == maximum_filter(s, size=size, mode="constant")) & (s >= min_density) & (s > 0)
         ys, xs = np.nonzero(is_max)
         if ys.size == 0:
             return []
@@ -422,9 +432,9 @@ class DisparitySpaceImage:
         with np.errstate(divide="ignore", invalid="ignore"):
             roundness = np.where(l1 < 0, np.clip(-l2 / -l1, -1.0, 1.0), -1.0)
         keep = roundness >= min_roundness
-        ys, xs, roundness = ys[keep], xs[keep], roundness[keep]
+        ys, xs, roundness, strength = ys[keep], xs[keep], roundness[keep], -l1[keep]
         dens = s[ys, xs]
-        order = np.argsort(-dens)[:max_peaks]
+        order = np.argsort(-(dens if order_by == "density" else strength))[:max_peaks]
         out = []
         for i in order:
             y, x = int(ys[i]), int(xs[i])
@@ -564,3 +574,88 @@ def gate_events(u: ArrayLike, v: ArrayLike, t: ArrayLike, track: PoseTrack, K: A
     sel, lab = sel[order], lab[order]
     bounds = np.searchsorted(lab, np.arange(X.shape[0] + 1))
     return [sel[bounds[m]:bounds[m + 1]] for m in range(X.shape[0])]
+
+
+# --------------------------------------------------------------------------------------------------------
+# Event latency: the time shift that focuses the sweep
+# --------------------------------------------------------------------------------------------------------
+def dsi_focus(dsi: "DisparitySpaceImage") -> float:
+    """Focus of a DSI: the normalised second moment of its ray density, E[D²]/E[D]² (contrast
+    maximisation's variance measure): rays that meet raise it, rays that miss each other lower it."""
+    V = dsi.votes
+    m = float(V.mean(dtype=np.float64))
+    return float(np.mean(np.square(V, dtype=np.float64)) / (m * m)) if m > 0 else 0.0
+
+
+def estimate_event_latency(u: ArrayLike, v: ArrayLike, t: ArrayLike, track: PoseTrack, K: ArrayLike,
+                           view: ReferenceView, z_min: float, z_max: float, n_planes: int,
+                           max_latency: float, n_events: int = 60_000,
+                           tolerance: float = 200.0) -> tuple[float, list[tuple[float, float]]]:
+    """The delay τ between an edge passing a pixel and its event's timestamp, found as the shift of the
+    timestamps (events seen at ``t − τ``) that maximises :func:`dsi_focus` (golden-section search over
+    ``[0, max_latency]``, timestamp units, to ``tolerance``).
+
+    The photoreceptor's bandwidth falls with illumination: in dim light events lag the edge by
+    milliseconds, which at scan speed twists the rays of a feature apart (the paper's low-light errors).
+    Returns τ and the evaluated (τ, focus) pairs.
+    """
+    uu = np.asarray(u, dtype=np.float64)
+    stride = max(1, int(np.ceil(uu.size / n_events)))
+    us = np.ascontiguousarray(uu[::stride])
+    vs = np.ascontiguousarray(np.asarray(v, dtype=np.float64)[::stride])
+    ts = np.asarray(t)[::stride]
+    dsi = DisparitySpaceImage(view, z_min, z_max, n_planes)
+    seen: dict[float, float] = {}
+
+    def focus(tau: float) -> float:
+        tau = float(round(tau))
+        if tau not in seen:
+            dsi.votes[:] = 0.0
+            dsi.vote(us, vs, ts - np.asarray(tau, dtype=ts.dtype), track, K)
+            seen[tau] = dsi_focus(dsi)
+        return seen[tau]
+
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    a, b = 0.0, float(max_latency)
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = focus(c), focus(d)
+    while b - a > tolerance:
+        if fc >= fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = focus(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = focus(d)
+    f0 = focus(0.0)  # the search can miss a maximum at the boundary: compare with no shift
+    best = 0.5 * (a + b)
+    if f0 >= max(fc, fd):
+        best = 0.0
+    return float(round(best)), sorted(seen.items())
+
+
+@njit(cache=True)
+def _first_events_kernel(pix, t, n_pix, window, keep):
+    last = np.full(n_pix, np.iinfo(np.int64).min // 2, dtype=np.int64)
+    for i in range(pix.shape[0]):
+        p = pix[i]
+        if t[i] - last[p] > window:
+            keep[i] = True
+        last[p] = t[i]
+
+
+def first_events(u: ArrayLike, v: ArrayLike, t: ArrayLike, resolution: tuple[int, int],
+                 window: float) -> NDArray[np.bool_]:
+    """Mask of the first event of each pixel's burst: events after ``window`` (timestamp units) of
+    silence at their pixel.
+
+    In dim light the photoreceptor's low-pass spreads the events of one edge crossing over several time
+    constants; the first one has the shortest, least variable lag.  (Coordinates are rounded to pixels.)
+    """
+    w, h = int(resolution[0]), int(resolution[1])
+    x = np.clip(np.rint(np.asarray(u)), 0, w - 1).astype(np.int64)
+    y = np.clip(np.rint(np.asarray(v)), 0, h - 1).astype(np.int64)
+    keep = np.zeros(x.size, dtype=np.bool_)
+    _first_events_kernel(y * w + x, np.asarray(t).astype(np.int64), w * h, int(window), keep)
+    return keep

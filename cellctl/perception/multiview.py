@@ -29,7 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from cellctl.perception.circle3d import RimFit, fit_rim_circle
 from cellctl.perception.dlt import DltError, triangulate_rays
-from cellctl.perception.emvs import DisparitySpaceImage, PoseTrack, ReferenceView, event_rays, gate_events
+from cellctl.perception.emvs import (DisparitySpaceImage, PoseTrack, ReferenceView, estimate_event_latency,
+                                    event_rays, first_events, gate_events)
 from cellctl.perception.plane import (Plane, PlaneFitError, fit_plane_ransac, fit_planes_sequential, hole_frames,
                                      workpiece_frame)
 
@@ -58,18 +59,23 @@ class LocalizationConfig:
     fine_scale: float = 1.0        # fine DSI focal length / camera focal length
     max_dsi_size: int = 1200       # pixels, per side of a DSI
     pose_step: float = 500.0       # spacing of pose samples (timestamp units; µs → 0.5 ms)
+    event_latency: float | None = None  # events lag the edge by this (timestamp units); None: estimate
+    max_event_latency: float = 30_000.0  # search range of the estimate (µs: 30 ms, dim light)
+    latency_events: int = 60_000   # events (a subsample) voting in each step of the estimate
+    burst_latency: float = 3000.0  # above this latency (dim light) only the first event of each pixel's
+                                   # burst is kept (quiet window: 2 × latency), then latency re-estimated
     hole_diameter_min: float = 0.002
     hole_diameter_max: float = 0.014
     min_separation: float = 0.02   # two holes are at least this far apart, centre to centre (m)
-    max_candidates: int = 96
-    min_peak_fraction: float = 0.03  # candidate density ≥ this × the strongest blob's
-    min_roundness: float = 0.2
+    max_candidates: int = 48
+    min_roundness: float = 0.5     # Hessian eigenvalue ratio of a candidate blob at the largest hole's scale
     max_fit_events: int = 4000     # rays per cluster used in the final fits (evenly subsampled)
     detect_events: int = 400_000   # events (a subsample) used to detect holes on a plate hypothesis
     detect_fit_events: int = 800   # rays per candidate in the detection fits
     plate_hypotheses: int = 3      # planes of the coarse sweep tried as the plate, nearest first
     max_plate_tilt_deg: float = 50.0  # the plate's normal is within this of the scan's mean view axis
     min_hole_events: int = 40
+    min_relative_events: float = 0.15  # a hole's cluster holds ≥ this × the median cluster's rays
     min_sectors: int = 9           # of 12 angular sectors around the centre that must hold rim rays
     max_balance: float = 0.35
     max_relative_rms: float = 0.35
@@ -127,13 +133,16 @@ class WorkpieceLocalization:
     rejected: list[RejectedCandidate] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     n_events: int = 0
+    latency: float = 0.0  # event latency used (estimated or configured), timestamp units
 
 
-def _as_track(poses, t: NDArray, step: float) -> PoseTrack:
+def _as_track(poses, t: NDArray, step: float, margin: float = 0.0) -> PoseTrack:
     if isinstance(poses, PoseTrack):
         return poses
     if callable(poses):
-        return PoseTrack.from_function(poses, t[0], t[-1] if t[-1] > t[0] else t[0] + step, step)
+        # from before the first event: latency compensation looks up poses at t − τ
+        t_first = t[0] - np.asarray(round(margin), dtype=t.dtype)
+        return PoseTrack.from_function(poses, t_first, t[-1] if t[-1] > t[0] else t[0] + step, step)
     raise LocalizationError("poses: expected a PoseTrack or a function timestamps -> (N, 4, 4) B_T_C")
 
 
@@ -147,9 +156,12 @@ def _facing_rotation(normal: Array, x_hint: Array) -> Array:
 
 
 def _fit_cluster(C: Array, d: Array, start: Array, normal: Array, scale: float,
-                 cfg: LocalizationConfig, min_events: int, gate: float) -> tuple[RimFit | None, str]:
+                 cfg: LocalizationConfig, min_events: int, gate: float,
+                 fix_depth: bool = False) -> tuple[RimFit | None, str]:
     try:
-        fit = fit_rim_circle(C, d, start, normal, scale, outer_limit=gate)
+        fit = fit_rim_circle(C, d, start, normal, scale, outer_limit=gate,
+                             radius0=0.25 * (cfg.hole_diameter_min + cfg.hole_diameter_max),
+                             fix_depth=fix_depth)
     except ValueError as exc:
         return None, f"rim fit: {exc}"
     r = fit.radius
@@ -240,12 +252,12 @@ def _detect_on_plane(plate: Plane, u: Array, v: Array, t: NDArray, track: PoseTr
     dsi.vote(us, vs, ts, track, K)
     pitch = depth / view.f
     r_mid = 0.25 * (cfg.hole_diameter_min + cfg.hole_diameter_max)
+    # blobs of about a hole's size, strongest first; a ridge (the plate's outline) is not round at the
+    # scale of the largest hole even where texture or noise makes it locally bumpy
     peaks = dsi.peaks(blob_sigma_px=max(1.0, 0.7 * r_mid / pitch),
                       min_separation_px=max(2.0, 0.5 * cfg.min_separation / pitch),
-                      min_density=0.0, min_roundness=cfg.min_roundness, max_peaks=4 * cfg.max_candidates)
-    if peaks:
-        top = peaks[0].density
-        peaks = [p for p in peaks if p.density >= cfg.min_peak_fraction * top][:cfg.max_candidates]
+                      min_density=0.0, min_roundness=cfg.min_roundness, max_peaks=cfg.max_candidates,
+                      shape_sigma_px=max(2.0, 0.625 * cfg.hole_diameter_max / pitch), order_by="strength")
     rejected: list[RejectedCandidate] = []
     fits: list[tuple[RimFit, Array]] = []
     if not peaks:
@@ -262,7 +274,13 @@ def _detect_on_plane(plate: Plane, u: Array, v: Array, t: NDArray, track: PoseTr
         if idx.size > cfg.detect_fit_events:
             idx = idx[np.linspace(0, idx.size - 1, cfg.detect_fit_events).astype(np.int64)]
         Cr, dr = event_rays(us[idx], vs[idx], ts[idx], track, K)
-        fit, why = _fit_cluster(Cr, dr, p.point_B, n0, scale, cfg, min_events, gate)
+        # on the plate hypothesis' plane first: a circle in a known plane cannot run off in depth
+        start = p.point_B - (float((p.point_B - plate.centroid) @ n0)) * n0
+        fit, why = _fit_cluster(Cr, dr, start, n0, scale, cfg, min_events, gate, fix_depth=True)
+        if not why:
+            free, why_free = _fit_cluster(Cr, dr, fit.centre, n0, scale, cfg, min_events, gate)
+            if not why_free and np.linalg.norm(free.centre - fit.centre) < 0.5 * cfg.plate_margin:
+                fit = free
         if why:
             rejected.append(RejectedCandidate(p.point_B if fit is None else fit.centre, why))
             continue
@@ -312,8 +330,27 @@ def localize_workpiece(u: ArrayLike, v: ArrayLike, t: ArrayLike,
     Km = np.asarray(K, dtype=float)
     if Km.shape != (3, 3):
         raise LocalizationError(f"K: expected a 3x3 intrinsic matrix, got shape {Km.shape}")
-    track = _as_track(poses, tt, cfg.pose_step)
+    track = _as_track(poses, tt, cfg.pose_step,
+                      cfg.max_event_latency if cfg.event_latency is None else max(cfg.event_latency, 0.0))
     tm["poses"] = time.perf_counter() - t_start
+
+    # 0. event latency: events are seen at t − τ (dim light: τ of milliseconds)
+    t0 = time.perf_counter()
+    if cfg.event_latency is None:
+        view_l = ReferenceView.covering(track, Km, resolution, cfg.z_min, cfg.z_max, scale=cfg.coarse_scale,
+                                        max_size=cfg.max_dsi_size // 2)
+        latency, _ = estimate_event_latency(uu, vv, tt, track, Km, view_l, cfg.z_min, cfg.z_max,
+                                            cfg.coarse_planes, cfg.max_event_latency, cfg.latency_events)
+    else:
+        latency = float(cfg.event_latency)
+    if cfg.event_latency is None and latency > cfg.burst_latency:
+        keep = first_events(uu, vv, tt, resolution, 2.0 * latency)
+        uu, vv, tt = uu[keep], vv[keep], tt[keep]
+        latency, _ = estimate_event_latency(uu, vv, tt, track, Km, view_l, cfg.z_min, cfg.z_max,
+                                            cfg.coarse_planes, cfg.max_event_latency, cfg.latency_events)
+    if latency != 0.0:
+        tt = tt - np.asarray(round(latency), dtype=tt.dtype)
+    tm["latency"] = time.perf_counter() - t0
 
     # 1. coarse sweep → plate hypotheses (planes of dense voxels, nearest first)
     t0 = time.perf_counter()
@@ -364,25 +401,61 @@ def localize_workpiece(u: ArrayLike, v: ArrayLike, t: ArrayLike,
     clusters = gate_events(uu, vv, tt, track, Km, det.dsi, centres, gate)
     tm["gate"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    kept: list[tuple[RimFit, Array, int]] = []
+    # weak clusters (a few hundred rays where holes have thousands) are texture or noise
+    sizes = np.array([c.size for c in clusters])
+    min_rays = max(cfg.min_hole_events, int(cfg.min_relative_events * float(np.median(sizes))))
+    rays: list[tuple[RimFit, Array, Array, Array, int]] = []
     for (f, _), inl, idx in zip(det.fits, plane.inliers, clusters):
         if not inl:
             rejected.append(RejectedCandidate(f.centre, f"off the plate plane by "
                                               f"{1e3 * plane.distance(f.centre)[0]:.1f} mm"))
             continue
+        if idx.size < min_rays:
+            rejected.append(RejectedCandidate(f.centre, f"{idx.size} rays < {min_rays} "
+                                              f"({cfg.min_relative_events} × the median hole's)"))
+            continue
         n_all = int(idx.size)
         if idx.size > cfg.max_fit_events:
             idx = idx[np.linspace(0, idx.size - 1, cfg.max_fit_events).astype(np.int64)]
         Cr, dr = event_rays(uu[idx], vv[idx], tt[idx], track, Km)
+        rays.append((f, Cr, dr, idx, n_all))
+    # free 3D rim fits; where rims are too blurred for that (dim light: depth weakly observed), the
+    # plane comes from the clusters' DLT points and the circles are fitted in it
+    free: list[tuple[RimFit | None, str]] = [
+        _fit_cluster(Cr, dr, f.centre, n, scale, cfg, cfg.min_hole_events, gate) for f, Cr, dr, _, _ in rays]
+    free = [(g, w) if not w and np.linalg.norm(g.centre - r[0].centre) < 0.5 * cfg.plate_margin
+            else (g, w or "moved off") for (g, w), r in zip(free, rays)]
+    dlts = []
+    for _, Cr, dr, _, _ in rays:
         try:
-            p_dlt = triangulate_rays(Cr, dr)
+            dlts.append(triangulate_rays(Cr, dr))
         except DltError:
-            p_dlt = np.full(3, np.nan)
-        fit2, why = _fit_cluster(Cr, dr, f.centre, n, scale, cfg, cfg.min_hole_events, gate)
-        if why:
-            rejected.append(RejectedCandidate(f.centre, f"with all events: {why}"))
-            continue
-        kept.append((fit2, p_dlt, n_all))
+            dlts.append(np.full(3, np.nan))
+    n_free = sum(1 for _, w in free if not w)
+    kept: list[tuple[RimFit, Array, int]] = []
+    if n_free >= max(3, (len(rays) + 1) // 2):
+        for (g, w), r, p_dlt in zip(free, rays, dlts):
+            if w:
+                rejected.append(RejectedCandidate(r[0].centre, f"with all events: {w}"))
+                continue
+            kept.append((g, p_dlt, r[4]))
+    else:
+        ok = np.array([np.all(np.isfinite(p)) for p in dlts])
+        if np.count_nonzero(ok) < 3:
+            raise LocalizationError(f"{np.count_nonzero(ok)} holes with a DLT point; at least 3 are needed")
+        try:
+            dplane = fit_plane_ransac(np.array(dlts)[ok], threshold=3 * cfg.plane_threshold)
+        except PlaneFitError as exc:
+            raise LocalizationError(f"DLT points of the holes: {exc}") from exc
+        nd = dplane.normal if (dplane.centroid - C_mean) @ dplane.normal > 0 else -dplane.normal
+        for r, p_dlt in zip(rays, dlts):
+            f, Cr, dr = r[0], r[1], r[2]
+            start = f.centre - float(dplane.distance(f.centre)[0]) * dplane.normal
+            g, w = _fit_cluster(Cr, dr, start, nd, scale, cfg, cfg.min_hole_events, gate, fix_depth=True)
+            if w:
+                rejected.append(RejectedCandidate(f.centre, f"with all events, on the DLT plane: {w}"))
+                continue
+            kept.append((g, p_dlt, r[4]))
     tm["fits"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     if len(kept) < 3:
@@ -411,4 +484,4 @@ def localize_workpiece(u: ArrayLike, v: ArrayLike, t: ArrayLike,
     tm["plane"] = time.perf_counter() - t0
     tm["total"] = time.perf_counter() - t_start
     return WorkpieceLocalization(holes=holes, B_T_W=B_T_W, plane=plane, rejected=rejected, timings=tm,
-                                 n_events=int(uu.size))
+                                 n_events=int(uu.size), latency=latency)

@@ -132,3 +132,28 @@ def test_gate_events_clusters_the_rays_of_each_point():
         assert np.count_nonzero(label[c] == k) >= 0.99 * own  # (almost) every ray of the point
         assert np.count_nonzero(label[c] == 1 - k) == 0  # none of the other point's
         assert np.count_nonzero(label[c] == -1) < 0.05 * own  # few of the noise events
+
+
+def test_event_latency_is_recovered_from_the_focus_of_the_sweep():
+    from cellctl.perception.emvs import estimate_event_latency
+    rng = np.random.default_rng(7)
+    pts = W[:3, 3] + np.c_[rng.uniform(-0.1, 0.1, (40, 2)), np.zeros(40)] @ W[:3, :3].T
+    u, v, t = _observe(pts, n_times=300, noise=0.3, seed=8)
+    tr = _track()
+    view = ReferenceView.covering(tr, K_DAVIS, RES_DAVIS, 0.35, 0.8, scale=0.5)
+    true_latency = 8000  # µs: events stamped 8 ms after the edge passed (dim light)
+    tau, curve = estimate_event_latency(u, v, t + true_latency, tr, K_DAVIS, view, 0.35, 0.8, 32,
+                                        max_latency=30_000, n_events=40_000)
+    assert abs(tau - true_latency) < 500, curve
+    tau0, _ = estimate_event_latency(u, v, t, tr, K_DAVIS, view, 0.35, 0.8, 32, max_latency=30_000,
+                                     n_events=40_000)
+    assert tau0 < 500
+
+
+def test_first_events_keeps_the_first_of_each_burst():
+    from cellctl.perception.emvs import first_events
+    u = np.array([10, 10, 10, 11, 10, 10], dtype=float)
+    v = np.array([5, 5, 5, 5, 5, 5], dtype=float)
+    t = np.array([0, 100, 200, 250, 5000, 5100])
+    keep = first_events(u, v, t, RES_DAVIS, window=1000)
+    assert keep.tolist() == [True, False, False, True, True, False]
