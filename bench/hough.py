@@ -348,7 +348,8 @@ def throughput_and_latency(rec: Rec, rate: float = 1e6, repeats: int = 5):
     counters = tr.counters
     p50s, p99s, maxs, c50s, c99s = [], [], [], [], []
     for _ in range(3):
-        lat, lat_cpu = _latency_run(rec, t, x, y, intr, g0)
+        lat = _latency_run(rec, t, x, y, intr, g0, time.perf_counter)
+        lat_cpu = _latency_run(rec, t, x, y, intr, g0, time.thread_time)
         p50s.append(np.percentile(lat, 50))
         p99s.append(np.percentile(lat, 99))
         maxs.append(lat.max())
@@ -357,49 +358,53 @@ def throughput_and_latency(rec: Rec, rate: float = 1e6, repeats: int = 5):
     # OpenCV event-frame baseline (1 ms and 10 ms) on the same stream
     cv1 = float(np.median([run_event_frames(rec, 1000, False, t, x, y)[1] for _ in range(repeats)]))
     cv10 = float(np.median([run_event_frames(rec, 10_000, False, t, x, y)[1] for _ in range(repeats)]))
+
+    def thread_cost(dt_us):
+        c0 = time.thread_time()
+        run_event_frames(rec, dt_us, False, t, x, y)
+        return time.thread_time() - c0
+
+    cv1_cpu = float(np.median([thread_cost(1000) for _ in range(repeats)]))
+    cv10_cpu = float(np.median([thread_cost(10_000) for _ in range(repeats)]))
+    ours_cpu = float(np.median(cpu_runs))
     return {"events": int(len(t)), "stream_rate_ev_s": len(t) / rec.duration, "cpu_s": cpu,
             "throughput_ev_s": thr, "throughput_best_ev_s": thr_best, "throughput_cpu_ev_s": thr_cpu,
             "latency_cpu_p50_us": float(np.median(c50s)), "latency_cpu_p99_us": float(np.median(c99s)),
             "latency_p50_us": float(np.median(p50s)), "latency_p99_us": float(np.median(p99s)),
             "latency_max_us": float(np.median(maxs)), "loadavg_1min": load,
             "counters": counters, "opencv_ev1ms_cpu_s": cv1, "opencv_ev10ms_cpu_s": cv10,
-            "ratio_ours_to_ev1ms": cpu / cv1, "ratio_ours_to_ev10ms": cpu / cv10}
+            "ratio_ours_to_ev1ms": cpu / cv1, "ratio_ours_to_ev10ms": cpu / cv10,
+            "cpu_time_ours_s": ours_cpu, "cpu_time_ev1ms_s": cv1_cpu, "cpu_time_ev10ms_s": cv10_cpu,
+            "cpu_ratio_ours_to_ev1ms": ours_cpu / cv1_cpu, "cpu_ratio_ours_to_ev10ms": ours_cpu / cv10_cpu}
 
 
-def _latency_run(rec, t, x, y, intr, g0):
+def _latency_run(rec, t, x, y, intr, g0, clock):
     """A queue served by the tracker at the events' timestamps: each call takes every event that has
-    arrived (at most 2000), then estimates; latency = end of that call − event time."""
-    # latency: a queue served by the tracker, taking every event that has arrived (max 2000 per call)
+    arrived (at most 2000), then estimates; latency = end of that call − event time.  Service times are
+    measured with ``clock``: ``time.perf_counter`` (wall clock, includes waiting for the shared CPU) or
+    ``time.thread_time`` (CPU time of this thread: what a dedicated core would take)."""
     tr = HoughTracker(HoughConfig(), intr, g0[:2] + INIT_OFFSET, Z, rec.t0, twist=rec.twist(rec.t0))
     lat = np.empty(len(t))
-    lat_cpu = np.empty(len(t))
     now = float(t[0])
-    now_cpu = float(t[0])
     i = 0
     n = len(t)
     next_ms = rec.t0
     while i < n:
         if t[i] > now:
             now = float(t[i])
-        if t[i] > now_cpu:
-            now_cpu = float(t[i])
         j = min(int(np.searchsorted(t, now, side="right")), i + 2000)
         j = max(j, i + 1)
-        c0 = time.perf_counter()
-        p0 = time.thread_time()
+        c0 = clock()
         if t[i] >= next_ms:  # new twist from the robot every millisecond
             next_ms = int(t[i]) - (int(t[i]) - rec.t0) % 1000
             tr.set_motion(rec.twist(next_ms + 500), Z, t_us=int(t[i]))
             next_ms += 1000
         tr.process(x[i:j], y[i:j], t[i:j])
         tr.estimate()
-        s = (time.perf_counter() - c0) * 1e6
-        now += s
-        now_cpu += (time.thread_time() - p0) * 1e6
+        now += (clock() - c0) * 1e6
         lat[i:j] = now - t[i:j]
-        lat_cpu[i:j] = now_cpu - t[i:j]
         i = j
-    return lat, lat_cpu
+    return lat
 
 
 def covariance_check(rec: Rec, out: np.ndarray, stat_from_s: float):
@@ -488,7 +493,8 @@ def print_tables(table, perf, methods) -> None:
           " median of repeats; the machine is shared: see loadavg)")
     for k in ("events", "stream_rate_ev_s", "cpu_s", "throughput_ev_s", "throughput_best_ev_s",
               "throughput_cpu_ev_s", "latency_p50_us", "latency_p99_us", "latency_max_us", "latency_cpu_p50_us",
-              "latency_cpu_p99_us", "loadavg_1min", "opencv_ev1ms_cpu_s", "opencv_ev10ms_cpu_s", "ratio_ours_to_ev1ms",
+              "latency_cpu_p99_us", "loadavg_1min", "cpu_time_ours_s", "cpu_time_ev1ms_s", "cpu_time_ev10ms_s",
+              "cpu_ratio_ours_to_ev1ms", "cpu_ratio_ours_to_ev10ms", "opencv_ev1ms_cpu_s", "opencv_ev10ms_cpu_s", "ratio_ours_to_ev1ms",
               "ratio_ours_to_ev10ms"):
         v = perf[k]
         print(f"  {k:24s} {v:,.3f}" if isinstance(v, float) else f"  {k:24s} {v}")

@@ -16,7 +16,8 @@ prediction steps vote unwarped), then votes for its cone
 
     H̄ ← (H̄ + w·ω·V) / (1 + w·ω·ΣV)                                            (ΣH̄ = 1 after each event)
 
-where w = 1 / ``memory_events`` and ω ∈ [0, 1] is a per-pixel weight (1/c_p, c_p the pixel's recent
+where w = 1 / ``memory_events`` (raised to 1/(n + 1) for the n-th voting event while larger: warm-up)
+and ω ∈ [0, 1] is a per-pixel weight (1/c_p, c_p the pixel's recent
 event count, decaying with ``pixel_tau_us``; 0 for a hot pixel).  This is an exponential forgetting of
 old votes in event count, not in time: when the camera stops, nothing is forgotten.  Events whose cone
 cannot reach the window are gated out first.
@@ -95,7 +96,7 @@ class HoughConfig:
     warp_events: bool = True             # carry events to t_H with the predicted image velocity
     event_latency_us: float = 0.0        # events describe the scene this long before their stamp
     recentre_cells: int = 1              # re-centre the window when the track is this many cells off
-    covariance_floor_px: float = 0.05
+    covariance_floor_px: float = 0.1     # unmodelled systematic error (far rim, edge lead), per axis
     refine_buffer: int = 1024            # recent voting events kept for the sub-pixel refinement (0: off)
     refine_iterations: int = 2
 
