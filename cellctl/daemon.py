@@ -119,6 +119,40 @@ def make_arm(cfg: CellConfig) -> Arm:
         return _UnavailableArm(f"the UR arm driver cannot be created: {type(exc).__name__}: {exc}")
 
 
+class _UnavailableDevice:
+    """A configured device whose driver cannot be built: connecting fails with the reason (→ fault)."""
+
+    def __init__(self, name: str, why: str):
+        self.health = DeviceHealth(name, fault=why)
+        self.why = why
+
+    async def connect(self) -> None:
+        raise DeviceError(self.why)
+
+    async def close(self) -> None:
+        return None
+
+
+def make_tools(cfg: CellConfig) -> dict[str, Any]:
+    """The end-effector units the config names: the drill (Modbus RTU) and the mandrel/clamp (CANopen)."""
+    tools: dict[str, Any] = {}
+    if cfg.drill is not None:
+        try:
+            from cellctl.drivers.drill import ModbusDrillUnit
+
+            tools["drill"] = ModbusDrillUnit(cfg.drill)
+        except Exception as exc:  # noqa: BLE001 — an unbuildable driver is a device fault, not a crash
+            tools["drill"] = _UnavailableDevice("drill", f"the drill driver cannot be created: {exc!r}")
+    if cfg.mandrel is not None:
+        try:
+            from cellctl.drivers.mandrel import CanopenMandrel
+
+            tools["mandrel"] = CanopenMandrel(cfg.mandrel)
+        except Exception as exc:  # noqa: BLE001
+            tools["mandrel"] = _UnavailableDevice("mandrel", f"the mandrel driver cannot be created: {exc!r}")
+    return tools
+
+
 class Daemon:
     def __init__(self, cfg: CellConfig, journal: Journal, config_path: Path, options: DaemonOptions | None = None,
                  arm: Arm | None = None):
@@ -130,6 +164,7 @@ class Daemon:
         self.notifier = SdNotifier()
         self.monitor = LoopMonitor(self.options.monitor_period_s)
         self.arm = arm if arm is not None else make_arm(cfg)
+        self.tools = make_tools(cfg) if arm is None else {}
         self._stop = asyncio.Event()
         self._last_watchdog = 0.0
         self._watchdog_interval: float | None = None
@@ -176,10 +211,11 @@ class Daemon:
         settings = ControllerSettings(home_q=tuple(r.home_q), connect_timeout_s=r.connect_timeout_s,
                                       safe_stop_s=self.cfg.process.timeouts.safe_stop_s,
                                       stale_after_s=max(10 * r.state_timeout_s, 0.5))
-        unsupported = [name for name in ("camera", "drill", "mandrel") if getattr(self.cfg, name) is not None]
+        # the camera's stream is consumed by the scan step (the drilling job, next): not opened yet
+        unsupported = ["camera"] if self.cfg.camera is not None else []
         controller = CellController(self.arm, self.journal, settings, profile=r.spec,
                                     kinematics_factory=self._kinematics, on_state=self._on_state,
-                                    unsupported_devices=unsupported)
+                                    unsupported_devices=unsupported, tools=self.tools)
         api = OperatorApi(controller, self.journal, self.cfg.api, extra_status=self._extra_status)
         monitor = loop.create_task(self.monitor.run(self._tick), name="loop-monitor")
         code = EXIT_OK

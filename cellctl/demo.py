@@ -101,6 +101,33 @@ class FakeCellProcess:
         self._log.close()
 
 
+class FakeToolProcess:
+    """``python -m fakes.drill`` / ``python -m fakes.mandrel``: ready when it prints its JSON line."""
+
+    def __init__(self, module: str, args: list[str], log_path: Path):
+        self.module = module
+        self.log_path = log_path
+        self._log = open(log_path, "wb")
+        self.proc = subprocess.Popen([sys.executable, "-m", module, *args], cwd=REPO, stdout=subprocess.PIPE,
+                                     stderr=self._log)
+
+    def wait_ready(self) -> None:
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if not line.startswith(b"{"):
+            raise RuntimeError(f"{self.module} did not start: {self.log_path.read_text(errors='replace')[-2000:]}")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self._log.close()
+
+
 class DaemonProcess:
     """``cellctl daemon --config FILE`` as a subprocess."""
 
@@ -216,14 +243,30 @@ def main(argv: list[str] | None = None) -> int:
     fake = FakeCellProcess(cfg.robot.host, str(cfg.robot.profile), tmp / "fake.log",
                            world if world.exists() else None)
     daemon: DaemonProcess | None = None
+    tools: list[FakeToolProcess] = []
     code = 1
     try:
         print(f"fake cell: {' '.join(fake.cmd[1:])}")
+        if fake.ready_marker is not None:  # no whole-cell entry point: the end-effector fakes one by one
+            if cfg.drill is not None:
+                tools.append(FakeToolProcess("fakes.drill", ["--link", cfg.drill.port, "--ur-host", cfg.robot.host],
+                                             tmp / "drill.log"))
+            if cfg.mandrel is not None and cfg.mandrel.interface == "socketcand":
+                tools.append(FakeToolProcess("fakes.mandrel", ["--host", str(cfg.mandrel.host), "--port",
+                                                               str(cfg.mandrel.port), "--eds", str(cfg.mandrel.eds),
+                                                               "--ur-host", cfg.robot.host], tmp / "mandrel.log"))
+            for t in tools:
+                print(f"           {t.module} ({' '.join(t.proc.args[3:])})")
         fake.wait_ready()
+        for t in tools:
+            t.wait_ready()
         daemon = DaemonProcess(cfg_path, tmp / "daemon.log")
         st = daemon.wait_state("idle", 40.0)
-        print(f"daemon pid {st['daemon']['pid']}: {st['state']}, arm connected at {cfg.robot.host}; "
-              f"socket {daemon.socket}")
+        devices = ", ".join(f"{n} {'connected' if d['connected'] else 'NOT connected'}"
+                            for n, d in st["devices"].items())
+        print(f"daemon pid {st['daemon']['pid']}: {st['state']}; {devices}; socket {daemon.socket}")
+        if st.get("unsupported_devices"):
+            print(f"configured but not driven by the daemon yet: {', '.join(st['unsupported_devices'])}")
         ok = True
         for job in jobs:
             rec = run_job(daemon, job)
@@ -239,6 +282,8 @@ def main(argv: list[str] | None = None) -> int:
         if daemon is not None:
             rc = daemon.stop()
             print(f"daemon stopped (exit {rc})")
+        for t in tools:
+            t.stop()
         fake.stop()
         print("fake cell stopped")
         if args.keep:

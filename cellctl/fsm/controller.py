@@ -50,6 +50,7 @@ class ControllerSettings:
     supervision_period_s: float = 0.05
     home_speed: float = 0.5  # rad/s
     home_acceleration: float = 1.0
+    tool_connect_timeout_s: float = 5.0  # the drill and mandrel units (their drivers bound it too)
 
 
 def arm_stop_reason(state: ArmState | None) -> str | None:
@@ -73,8 +74,10 @@ class CellController:
     def __init__(self, arm: Arm, journal: Journal, settings: ControllerSettings, *, profile: Any = None,
                  kinematics_factory: Callable[[], Any] | None = None, bus: EventBus | None = None,
                  on_state: Callable[[str, str | None], None] | None = None,
-                 unsupported_devices: list[str] | None = None):
+                 unsupported_devices: list[str] | None = None, tools: dict[str, Any] | None = None):
         self.arm = arm
+        #: the other devices (drill, mandrel units): each has ``health``, ``async connect()``, ``async close()``
+        self.tools: dict[str, Any] = dict(tools or {})
         self.journal = journal
         self.settings = settings
         self.profile = profile
@@ -152,6 +155,11 @@ class CellController:
             await asyncio.wait_for(self.arm.close(), timeout)
         except Exception as exc:  # noqa: BLE001
             self.log.warning("arm close failed", error=repr(exc))
+        for name, dev in self.tools.items():
+            try:
+                await asyncio.wait_for(dev.close(), timeout)
+            except Exception as exc:  # noqa: BLE001
+                self.log.warning("device close failed", device=name, error=repr(exc))
 
     def _spawn(self, coro: Any, name: str, done: Callable[[asyncio.Task[Any]], None] | None = None) -> asyncio.Task[Any]:
         task = asyncio.get_running_loop().create_task(coro, name=name)
@@ -194,7 +202,7 @@ class CellController:
             "job": self.job_info(),
             "last_job": self.last_job,
             "recovered": self.recovered,
-            "devices": {"arm": arm},
+            "devices": {"arm": arm, **{name: dev.health.as_dict() for name, dev in self.tools.items()}},
             "unsupported_devices": self.unsupported_devices,
             "uptime_s": round(time.monotonic() - self.started_at, 3),
         }
@@ -283,6 +291,11 @@ class CellController:
             raise Refused(method, leaf, allowed, self._cause_text())
 
     def _cause_text(self) -> str:
+        for name, dev in self.tools.items():
+            if not dev.health.connected:
+                return f"the {name} unit is not connected ({dev.health.fault or 'no link'})"
+            if dev.health.fault:
+                return f"the {name} unit reports a fault: {dev.health.fault}"
         h = self.arm.health
         if not h.connected:
             return f"the arm is not connected ({h.fault or 'no link'})"
@@ -312,6 +325,8 @@ class CellController:
         return token is not None and token == self._step_token
 
     def cause_cleared(self) -> bool:
+        if any(not d.health.connected or d.health.fault for d in self.tools.values()):
+            return False
         h = self.arm.health
         st = self.arm.state
         if not h.connected or h.fault or st is None or arm_stop_reason(st) is not None:
@@ -320,7 +335,7 @@ class CellController:
         return age is None or age < self.settings.stale_after_s
 
     def needs_reconnect(self) -> bool:
-        return not self.arm.health.connected
+        return not self.arm.health.connected or any(not d.health.connected for d in self.tools.values())
 
     # == chart hooks: actions ===========================================================================
 
@@ -597,7 +612,29 @@ class CellController:
     # == devices and supervision ========================================================================
 
     async def _connect_devices(self) -> None:
-        """Connect every configured device in parallel, each with its timeout (only the arm so far)."""
+        """Connect every configured device in parallel, each with its timeout; all failures in one error."""
+        results = await asyncio.gather(self._connect_arm(),
+                                       *(self._connect_tool(n, d) for n, d in self.tools.items()),
+                                       return_exceptions=True)
+        names = ["arm", *self.tools]
+        failed = [(n, r) for n, r in zip(names, results) if isinstance(r, BaseException)]
+        for n, r in failed:
+            if isinstance(r, asyncio.CancelledError):
+                raise r
+        if failed:
+            raise DeviceError("; ".join(f"{n}: cannot connect ({_why(r)})" for n, r in failed))
+        if self._state_watch is None or self._state_watch.done():
+            self._state_watch = self._spawn(self._watch_arm_states(), "arm-states")
+
+    async def _connect_tool(self, name: str, dev: Any) -> None:
+        t = self.settings.tool_connect_timeout_s
+        try:
+            await dev.close()
+        except Exception:  # noqa: BLE001 — a fresh start; nothing to close is fine
+            pass
+        await asyncio.wait_for(dev.connect(), t)
+
+    async def _connect_arm(self) -> None:
         s = self.settings
         try:
             await self.arm.close()
@@ -608,10 +645,8 @@ class CellController:
         deadline = time.monotonic() + s.first_state_timeout_s
         while self.arm.state is None:
             if time.monotonic() > deadline:
-                raise DeviceError(f"arm connected but sent no state within {s.first_state_timeout_s} s")
+                raise DeviceError(f"connected but sent no state within {s.first_state_timeout_s} s")
             await asyncio.sleep(0.01)
-        if self._state_watch is None or self._state_watch.done():
-            self._state_watch = self._spawn(self._watch_arm_states(), "arm-states")
 
     def _connect_done(self, task: asyncio.Task[Any]) -> None:
         if task.cancelled() or self._closing:
@@ -621,8 +656,9 @@ class CellController:
             self._arm_ready = True
             self.send("devices_ready")
         else:
-            text = "timed out" if isinstance(exc, asyncio.TimeoutError) else f"{type(exc).__name__}: {exc}"
-            self.send("fault_detected", device="arm", reason=f"arm: cannot connect ({text})")
+            text = str(exc) if type(exc) is DeviceError else f"arm: cannot connect ({_why(exc)})"
+            device = ",".join(n for n in ["arm", *self.tools] if f"{n}: cannot connect" in text) or "arm"
+            self.send("fault_detected", device=device, reason=text)
 
     async def _watch_arm_states(self) -> None:
         """The arm's state stream: a safety stop seen here suspends what runs (never cleared here)."""
@@ -657,9 +693,20 @@ class CellController:
                 why = "arm: link lost"
             elif age is not None and age > self.settings.stale_after_s:
                 why = f"arm: no state for {age:.2f} s"
+            for name, dev in self.tools.items():
+                if why is None and dev.health.fault:
+                    why = f"{name}: {dev.health.fault}"
+                elif why is None and not dev.health.connected:
+                    why = f"{name}: link lost"
             if why is not None:
                 self._arm_ready = False
-                await self.chart.send("fault_detected", device="arm", reason=why)
+                await self.chart.send("fault_detected", device=why.split(":", 1)[0], reason=why)
+
+
+def _why(exc: BaseException) -> str:
+    if isinstance(exc, asyncio.TimeoutError):
+        return "timed out"
+    return f"{type(exc).__name__}: {exc}"
 
 
 def _state_paths(chart: CellChart) -> dict[str, str]:

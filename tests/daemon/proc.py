@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import signal
@@ -21,7 +22,8 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def write_config(tmp: Path, *, host: str = "127.0.0.2", api: dict[str, Any] | None = None,
-                 connect_timeout_s: float = 2.0, name: str = "cell.yaml", state_timeout_s: float = 0.5) -> Path:
+                 connect_timeout_s: float = 2.0, name: str = "cell.yaml", state_timeout_s: float = 0.5,
+                 extra: dict[str, Any] | None = None) -> Path:
     """A cell config for the daemon under test: temp journal and socket, the repo's robot profile."""
     cfg = {
         "robot": {"profile": str(REPO / "config" / "robots" / "ur10.yaml"), "host": host,
@@ -33,6 +35,7 @@ def write_config(tmp: Path, *, host: str = "127.0.0.2", api: dict[str, Any] | No
         "journal": {"path": str(tmp / "journal.sqlite")},
         "api": {"socket_path": str(tmp / "cellctl.sock"), **(api or {})},
         "logging": {"level": "info", "format": "json"},
+        **(extra or {}),
     }
     path = tmp / name
     path.write_text(yaml.safe_dump(cfg))
@@ -231,3 +234,37 @@ class FakeController:
                     self.proc.kill()
                     self.proc.wait(5)
             self._log.close()
+
+
+class FakeTool:
+    """``python -m fakes.drill`` or ``python -m fakes.mandrel``: waits for its JSON ready line."""
+
+    def __init__(self, module: str, args: list[str], tmp: Path):
+        self.log_path = tmp / f"{module}.log"
+        self._log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen([sys.executable, "-m", module, *args], cwd=REPO, stdout=subprocess.PIPE,
+                                     stderr=self._log)
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()  # the fakes print one JSON line when ready (or exit)
+        if not line.startswith(b"{"):
+            self.stop()
+            raise RuntimeError(f"{module} did not start: {self.log_path.read_text(errors='replace')[-2000:]}")
+        self.info = json.loads(line)
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self._log.close()
+
+
+def free_tcp_port() -> int:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
