@@ -134,7 +134,80 @@ def undistortion_lut(model: CameraModel, iterations: int = 25) -> tuple[NDArray[
 
 # --------------------------------------------------------------------------------------------- worker
 
-_MSG_EVENTS, _MSG_STATUS, _MSG_ERROR, _MSG_END, _MSG_DROPPED = b"E", b"S", b"X", b"F", b"D"
+_MSG_EVENTS, _MSG_STATUS, _MSG_ERROR, _MSG_END = b"E", b"S", b"X", b"F"
+_HEADER = struct.Struct("<d7qdd")  # received, 7 counters, clock offset (s), drift (ppm)
+_MAX_MESSAGE_EVENTS = 200_000
+
+
+@dataclass
+class _Counters:
+    events: int = 0
+    batches: int = 0
+    dropped_out_of_range: int = 0
+    dropped_non_monotonic: int = 0
+    dropped_worker_overflow: int = 0
+    dropped_queue_overflow: int = 0
+    messages: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.__dict__)
+
+    def as_tuple(self) -> tuple[int, ...]:
+        return tuple(self.__dict__.values())
+
+
+class BatchProcessor:
+    """Validation, host-time mapping and undistortion of raw dv rows (runs in the camera worker).
+
+    Events outside the resolution, with timestamps going backwards relative to everything accepted,
+    or jumping more than ``max_forward_jump_us`` ahead are dropped and counted.
+    """
+
+    def __init__(self, resolution: tuple[int, int], lut_u: NDArray[np.float32], lut_v: NDArray[np.float32],
+                 latency_s: float, max_forward_jump_us: int) -> None:
+        self.width, self.height = resolution
+        self.lut_u, self.lut_v = lut_u, lut_v
+        self.clock = ClockOffsetEstimator(latency_s=latency_s)
+        self.max_forward_jump_us = max_forward_jump_us
+        self.counters = _Counters()
+        self._last_ts: int | None = None
+
+    def process(self, raw: NDArray, recv: float) -> NDArray | None:
+        c = self.counters
+        x = raw["x"]
+        y = raw["y"]
+        ts = raw["timestamp"]
+        ok = (x >= 0) & (x < self.width) & (y >= 0) & (y < self.height)
+        c.dropped_out_of_range += int(ok.size - np.count_nonzero(ok))
+        prev = self._last_ts if self._last_ts is not None else int(ts[0]) if ts.size else 0
+        cand = np.where(ok, ts, np.iinfo(np.int64).min)
+        run_max = np.maximum.accumulate(np.concatenate([[prev], cand]))[:-1]
+        mono = ok & (ts >= run_max) & (ts - run_max <= self.max_forward_jump_us)
+        c.dropped_non_monotonic += int(np.count_nonzero(ok) - np.count_nonzero(mono))
+        good = raw if mono.all() else raw[mono]
+        if len(good) == 0:
+            return None
+        self._last_ts = int(good["timestamp"][-1])
+        self.clock.add(self._last_ts, recv)
+        out = np.empty(len(good), dtype=EVENT_BATCH_DTYPE)
+        out["timestamp"] = good["timestamp"]
+        out["t_host"] = self.clock.host_time(good["timestamp"])
+        gx = good["x"]
+        gy = good["y"]
+        out["x"] = gx
+        out["y"] = gy
+        out["u"] = self.lut_u[gy, gx]
+        out["v"] = self.lut_v[gy, gx]
+        out["polarity"] = good["polarity"]
+        c.events += len(out)
+        c.batches += 1
+        return out
+
+    def header(self, recv: float) -> bytes:
+        fit = self.clock._fit
+        offset = float(self.clock.offset_at(0.0)) if self.clock.ready else 0.0
+        return _HEADER.pack(recv, *self.counters.as_tuple(), offset, self.clock.drift_ppm if fit else 0.0)
+
 
 
 def _worker_main(link: dict, conn, stop, options: dict) -> None:  # pragma: no cover - runs in a child
@@ -190,24 +263,33 @@ def _worker_main(link: dict, conn, stop, options: dict) -> None:  # pragma: no c
         lossless = kind == "file"
         pace = kind == "file" and link.get("speed", "realtime") == "realtime"
         limit = int(options.get("buffer_events", 8_000_000))
-        q: deque[bytes] = deque()
+        proc = BatchProcessor(res, options["lut_u"], options["lut_v"], float(options["latency_s"]),
+                              int(options["max_forward_jump_us"]))
+        q: deque[tuple[float, np.ndarray]] = deque()
         qlock = threading.Condition()
-        queued = [0, 0]  # events queued, events dropped (not yet reported)
+        queued = [0]  # events waiting in q
         done = threading.Event()
 
         def sender() -> None:
+            """Coalesces whatever is queued into one message: few, large messages when behind."""
             while True:
                 with qlock:
                     while not q and not done.is_set():
                         qlock.wait(0.05)
                     if not q and done.is_set():
                         return
-                    msg = q.popleft()
-                    queued[0] -= (len(msg) - 9) // 16 if msg[:1] == _MSG_EVENTS else 0
-                    dropped, queued[1] = queued[1], 0
-                if dropped:
-                    send(_MSG_DROPPED, struct.pack("<q", dropped))
-                conn.send_bytes(msg)
+                    items = []
+                    n = 0
+                    while q and n < _MAX_MESSAGE_EVENTS:
+                        item = q.popleft()
+                        items.append(item)
+                        n += len(item[1])
+                    queued[0] -= n
+                    qlock.notify()
+                outs = [o for o in (proc.process(arr, recv) for recv, arr in items) if o is not None]
+                body = outs[0].tobytes() if len(outs) == 1 else b"".join(o.tobytes() for o in outs)
+                proc.counters.messages += 1
+                conn.send_bytes(_MSG_EVENTS + proc.header(items[-1][0]) + body)
 
         th = threading.Thread(target=sender, daemon=True)
         th.start()
@@ -222,12 +304,13 @@ def _worker_main(link: dict, conn, stop, options: dict) -> None:  # pragma: no c
                     raise ConnectionError("camera: the stream ended (the reader is no longer running)")
                 time.sleep(0.0002)
                 continue
+            recv = time.monotonic()
             if writer is not None:
                 writer.writeEvents(batch)
             if filt is not None:
                 filt.accept(batch)
                 batch = filt.generateEvents()
-            arr = batch.numpy()
+            arr = np.array(batch.numpy(), copy=True)
             if len(arr) == 0:
                 continue
             if pace:
@@ -235,27 +318,26 @@ def _worker_main(link: dict, conn, stop, options: dict) -> None:  # pragma: no c
                     t_first, host_first = int(arr["timestamp"][0]), time.monotonic()
                 due = host_first + (int(arr["timestamp"][-1]) - t_first) / 1e6
                 while not stop.is_set() and time.monotonic() < due:
-                    time.sleep(min(0.001, due - time.monotonic()) if due > time.monotonic() else 0)
-            msg = _MSG_EVENTS + struct.pack("<d", time.monotonic()) + arr.tobytes()
+                    time.sleep(min(0.001, max(due - time.monotonic(), 0.0)))
+                recv = time.monotonic()
             with qlock:
                 if lossless:
-                    while len(q) > 64 and not stop.is_set():
+                    while queued[0] > 4 * _MAX_MESSAGE_EVENTS and not stop.is_set():
                         qlock.wait(0.01)
                 else:
                     while queued[0] + len(arr) > limit and q:
-                        old = q.popleft()
-                        n_old = (len(old) - 9) // 16
-                        queued[0] -= n_old
-                        queued[1] += n_old
-                q.append(msg)
+                        _, old = q.popleft()
+                        queued[0] -= len(old)
+                        proc.counters.dropped_worker_overflow += len(old)
+                q.append((recv, arr))
                 queued[0] += len(arr)
                 qlock.notify()
         with qlock:
-            if kind == "file" and not stop.is_set():
-                q.append(_MSG_END)
             done.set()
             qlock.notify()
         th.join()
+        if kind == "file" and not stop.is_set():
+            send(_MSG_END)
         if writer is not None:
             del writer
     except BaseException as exc:  # noqa: BLE001 - everything goes to the daemon as a clear message
@@ -266,19 +348,6 @@ def _worker_main(link: dict, conn, stop, options: dict) -> None:  # pragma: no c
 
 
 # --------------------------------------------------------------------------------------------- daemon
-
-
-@dataclass
-class _Counters:
-    events: int = 0
-    batches: int = 0
-    dropped_out_of_range: int = 0
-    dropped_non_monotonic: int = 0
-    dropped_worker_overflow: int = 0
-    dropped_queue_overflow: int = 0
-
-    def as_dict(self) -> dict[str, int]:
-        return dict(self.__dict__)
 
 
 @dataclass
@@ -323,7 +392,7 @@ class DvEventCamera:
 
     def __init__(self, config, model: CameraModel | None = None, record_path: str | Path | None = None,
                  max_queue_events: int = 4_000_000, worker_buffer_events: int = 8_000_000,
-                 max_forward_jump_s: float = 10.0, name: str = "camera") -> None:
+                 max_forward_jump_s: float = 10.0, name: str = "camera", startup_timeout_s: float = 20.0) -> None:
         self.config = config
         self.model = model if model is not None else config.model
         lk = config.link
@@ -333,7 +402,8 @@ class DvEventCamera:
                           speed=getattr(lk, "speed", "realtime"))
         self.health = DeviceHealth(name=name)
         self.counters = _Counters()
-        self.clock = ClockOffsetEstimator(latency_s=float(config.latency_s))
+        self.clock_offset_s: float | None = None  # host − camera clock (s), as the worker estimates it
+        self.clock_drift_ppm = 0.0
         self.record_path = record_path
         self.max_queue_events = max_queue_events
         self.worker_buffer_events = worker_buffer_events
@@ -349,8 +419,9 @@ class DvEventCamera:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._queue: asyncio.Queue | None = None
         self._queued_events = 0
-        self._last_ts: int | None = None
         self._connected = asyncio.Event()
+        self._connecting = asyncio.Event()
+        self.startup_timeout_s = startup_timeout_s
         self._open_error: BaseException | None = None
         self._fault: CameraFault | None = None
         self._ended = False
@@ -371,7 +442,8 @@ class DvEventCamera:
         options = {"noise_filter": bool(self.config.noise_filter),
                    "noise_filter_duration_s": float(self.config.noise_filter_duration_s),
                    "record_path": str(self.record_path) if self.record_path else None,
-                   "buffer_events": self.worker_buffer_events}
+                   "buffer_events": self.worker_buffer_events, "lut_u": self.lut_u, "lut_v": self.lut_v,
+                   "latency_s": float(self.config.latency_s), "max_forward_jump_us": self.max_forward_jump_us}
         self._proc = ctx.Process(target=_worker_main, args=(link, tx, self._stop, options), daemon=True,
                                  name=f"cellctl-camera-{self.link.kind}")
         # spawning takes tens of ms on a loaded machine: not on the loop
@@ -382,17 +454,23 @@ class DvEventCamera:
         self._thread.start()
         timeout = float(self.config.connect_timeout_s)
         t0 = time.monotonic()
+        try:  # the worker's interpreter start and imports are not the link's fault: separate allowance
+            await asyncio.wait_for(self._connecting.wait(), self.startup_timeout_s)
+        except asyncio.TimeoutError:
+            await self._kill_worker(graceful=False)
+            raise CameraTimeout(f"{self.health.name}: the camera worker process did not start within "
+                                f"{self.startup_timeout_s:g} s") from None
         try:
             await asyncio.wait_for(self._connected.wait(), timeout)
         except asyncio.TimeoutError:
-            await self._kill_worker()
+            await self._kill_worker(graceful=False)  # stuck in dv's constructor: only a kill ends it
             err = self._open_error
             if err is not None:
                 raise err from None
             raise CameraTimeout(f"{self.health.name}: {self.link.describe()} did not start streaming within "
                                 f"{timeout:g} s (connected but no stream header? worker killed)") from None
         if self._open_error is not None:
-            await self._kill_worker()
+            await self._kill_worker(graceful=False)
             raise self._open_error
         self.health.connected = True
         self.health.last_data_monotonic = time.monotonic()
@@ -418,13 +496,13 @@ class DvEventCamera:
     async def __aexit__(self, *exc) -> None:
         await self.close()
 
-    async def _kill_worker(self) -> None:
+    async def _kill_worker(self, graceful: bool = True) -> None:
         proc = self._proc
         if proc is None:
             return
         if self._stop is not None:
             self._stop.set()
-        deadline = time.monotonic() + 1.0
+        deadline = time.monotonic() + (1.0 if graceful else 0.0)
         while proc.is_alive() and time.monotonic() < deadline:
             await asyncio.sleep(0.02)
         if proc.is_alive():
@@ -536,13 +614,16 @@ class DvEventCamera:
                 return
             kind, payload = msg[:1], msg[1:]
             if kind == _MSG_EVENTS:
-                recv = struct.unpack_from("<d", payload, 0)[0]
-                raw = np.frombuffer(payload, dtype=DV_EVENT_DTYPE, offset=8)
-                batch = self._process(raw, recv)
-                if batch is not None:
-                    self._post(batch)
+                recv, *counts, offset, drift = _HEADER.unpack_from(payload, 0)
+                self._update_counters(counts, offset, drift)
+                if len(payload) > _HEADER.size:
+                    ev = np.frombuffer(payload, dtype=EVENT_BATCH_DTYPE, offset=_HEADER.size).copy()
+                    self._rate.add(len(ev), recv)
+                    self._post(EventBatch(ev, recv))
             elif kind == _MSG_STATUS:
                 st = json.loads(payload)
+                if st.get("state") == "connecting":
+                    self._loop.call_soon_threadsafe(self._connecting.set)
                 if st.get("state") == "connected":
                     self.camera_name = st.get("camera_name")
                     res = tuple(st.get("resolution", ()))
@@ -551,11 +632,6 @@ class DvEventCamera:
                             f"{self.health.name}: {self.link.describe()} streams {res[0]}x{res[1]} but the "
                             f"calibration is for {self.width}x{self.height}"))
                     self._loop.call_soon_threadsafe(self._connected.set)
-            elif kind == _MSG_DROPPED:
-                n = struct.unpack("<q", payload)[0]
-                self.counters.dropped_worker_overflow += n
-                self._warn("worker_overflow", "camera: worker buffer full, oldest events dropped",
-                           dropped_total=self.counters.dropped_worker_overflow)
             elif kind == _MSG_END:
                 self._ended = True
                 self._post(_EndOfStream("end of recording"))
@@ -573,50 +649,27 @@ class DvEventCamera:
     def _fail_open(self, exc: BaseException) -> None:
         if not self._connected.is_set() and self._open_error is None:
             self._open_error = exc
+            self._loop.call_soon_threadsafe(self._connecting.set)
             self._loop.call_soon_threadsafe(self._connected.set)
 
-    def _process(self, raw: NDArray, recv: float) -> EventBatch | None:
-        """Validate, map to host time and undistort one batch (runs in the reader thread)."""
+    def _update_counters(self, counts: list[int], offset: float, drift: float) -> None:
+        """Counters come from the worker with every message; log when a drop counter grew."""
         c = self.counters
-        x = raw["x"]
-        y = raw["y"]
-        ts = raw["timestamp"]
-        ok = (x >= 0) & (x < self.width) & (y >= 0) & (y < self.height)
-        n_range = int(ok.size - np.count_nonzero(ok))
-        if n_range:
-            c.dropped_out_of_range += n_range
-            self._warn("bad_events", "camera: events outside the sensor dropped", count=n_range,
-                       total=c.dropped_out_of_range)
-        prev = self._last_ts if self._last_ts is not None else int(ts[0]) if ts.size else 0
-        # non-decreasing timestamps relative to everything accepted so far (and no absurd jump forward)
-        cand = np.where(ok, ts, np.iinfo(np.int64).min)
-        run_max = np.maximum.accumulate(np.concatenate([[prev], cand]))[:-1]
-        mono = ok & (ts >= run_max) & (ts - run_max <= self.max_forward_jump_us)
-        n_mono = int(np.count_nonzero(ok) - np.count_nonzero(mono))
-        if n_mono:
-            c.dropped_non_monotonic += n_mono
-            self._warn("bad_events", "camera: events with timestamps out of order dropped", count=n_mono,
-                       total=c.dropped_non_monotonic)
-        good = raw[mono] if n_mono or n_range else raw
-        if len(good) == 0:
-            return None
-        self._last_ts = int(good["timestamp"][-1])
-        self.clock.add(self._last_ts, recv)
-        out = np.empty(len(good), dtype=EVENT_BATCH_DTYPE)
-        out["timestamp"] = good["timestamp"]
-        out["t_host"] = self.clock.host_time(good["timestamp"])
-        gx = good["x"]
-        gy = good["y"]
-        out["x"] = gx
-        out["y"] = gy
-        out["u"] = self.lut_u[gy, gx]
-        out["v"] = self.lut_v[gy, gx]
-        out["polarity"] = good["polarity"]
-        c.events += len(out)
-        c.batches += 1
-        self._rate.add(len(out), recv)
+        before = (c.dropped_out_of_range, c.dropped_non_monotonic, c.dropped_worker_overflow)
+        (c.events, c.batches, c.dropped_out_of_range, c.dropped_non_monotonic, c.dropped_worker_overflow, _,
+         c.messages) = counts
+        if c.dropped_out_of_range > before[0]:
+            self._warn("bad_events", "camera: events outside the sensor dropped",
+                       count=c.dropped_out_of_range - before[0], total=c.dropped_out_of_range)
+        if c.dropped_non_monotonic > before[1]:
+            self._warn("bad_events_order", "camera: events with timestamps out of order dropped",
+                       count=c.dropped_non_monotonic - before[1], total=c.dropped_non_monotonic)
+        if c.dropped_worker_overflow > before[2]:
+            self._warn("worker_overflow", "camera: worker buffer full, oldest events dropped",
+                       total=c.dropped_worker_overflow)
+        self.clock_offset_s = offset
+        self.clock_drift_ppm = drift
         self.health.counters = c.as_dict()
-        return EventBatch(out, recv)
 
     async def _watch(self) -> None:
         limit = float(self.config.liveness_timeout_s)

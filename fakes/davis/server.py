@@ -110,6 +110,7 @@ class ServerStats:
     max_lag_s: float = 0.0  # how far the sender fell behind its packet schedule
     flood_events: int = 0
     error: str | None = None  # the sender thread died of this
+    last_accept_monotonic: float | None = None
     per_client_events: list[int] = field(default_factory=list)
 
 
@@ -252,6 +253,7 @@ class DvStreamServer:
             with self._lock:
                 self._clients.append(c)
                 self.stats.clients_accepted += 1
+                self.stats.last_accept_monotonic = time.monotonic()
             self.first_client.set()
 
     def _broadcast(self, data: bytes, n_events: int) -> None:

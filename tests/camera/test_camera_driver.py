@@ -154,12 +154,12 @@ async def test_hanging_server_ends_in_clear_timeout_while_loop_runs(servers, cam
     srv = servers(send_header=False)  # accepts, never sends the header: dv's constructor blocks forever
     cam = cameras(make_config({"kind": "network", "port": srv.port}, connect_timeout_s=1.0))
     async with loop_lag() as lag:
-        t0 = time.monotonic()
         with pytest.raises(CameraTimeout, match=rf"127\.0\.0\.1:{srv.port}.*within 1 s"):
             await cam.open()
-        took = time.monotonic() - t0
+        t_fault = time.monotonic()
     assert srv.stats.clients_accepted == 1
-    assert took < 1.0 + 1.5  # the configured timeout, plus killing the worker
+    took = t_fault - srv.stats.last_accept_monotonic
+    assert 0.9 <= took <= 1.0 + 0.3, f"fault {took:.3f} s after the server accepted the reader"
     assert lag.ticks > 50 and lag.ok(), str(lag)
 
 
