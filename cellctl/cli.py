@@ -69,9 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("jobs", help="recent jobs from the journal", parents=[common])
     p.add_argument("--limit", type=int, default=20)
     p.set_defaults(func=_jobs)
-    p = sub.add_parser("job", help="one job's record: steps, measured values, faults", parents=[common])
-    p.add_argument("id", type=int)
-    p.set_defaults(func=_job)
+    for name in ("job", "report"):
+        p = sub.add_parser(name, help="one job's record: steps, measured values, faults", parents=[common])
+        p.add_argument("id", type=int)
+        p.set_defaults(func=_job)
     return parser
 
 

@@ -40,8 +40,12 @@ async def test_motion_job_runs_to_the_end_and_is_journalled(cell):
     last_target = rec["steps"][-2]["params"]["q"]
     np.testing.assert_allclose(ctl.arm.state.q, last_target, atol=1e-9)
     assert rec["steps"][0]["measured"]["joint_error_rad"] < 1e-6
-    moves = [t for t in ctl.journal.transitions() if t["job_id"] == job_id]
-    assert ("job", "idle") in {(t["source"], t["target"]) for t in moves}
+    def journalled() -> set[tuple[str, str]]:
+        return {(t["source"], t["target"]) for t in ctl.journal.transitions() if t["job_id"] == job_id}
+
+    # the state reads idle as soon as it is entered; the transition's journal row follows in the same step
+    await until(lambda: ("job", "idle") in journalled(), 2.0, "the job's last transition in the journal")
+    assert {("idle", "job"), ("next_step", "moving"), ("moving", "next_step"), ("next_step", "completed")} <= journalled()
 
 
 async def test_pause_holds_now_and_resume_redoes_the_interrupted_move(cell):
@@ -245,3 +249,28 @@ def test_the_diagram_in_the_docs_is_the_current_chart():
 
     doc = (REPO / "docs" / "daemon.md").read_text()
     assert chart_mermaid().strip() in doc, "docs/daemon.md: regenerate with python -m cellctl.fsm.diagram"
+
+
+@pytest.mark.parametrize("bits, mode, words", [
+    (0, 1, None), (0, 2, None),  # normal, reduced
+    (1 << 2, 3, "protective stop"), (1 << 7, 7, "emergency stop"), (1 << 8, 6, "emergency stop"),
+    (0, 5, "safeguard stop"), (0, 9, "safety fault"),
+])
+def test_safety_stops_seen_on_the_state_stream(bits, mode, words):
+    from cellctl.drivers.arm import ArmState
+    from cellctl.fsm.controller import arm_stop_reason
+
+    st = ArmState(q=np.zeros(6), qd=np.zeros(6), B_T_E=np.eye(4), tcp_force=np.zeros(6), robot_mode=7,
+                  safety_mode=mode, safety_status_bits=bits, program_running=True, controller_time=0.0, host_time=0.0)
+    reason = arm_stop_reason(st)
+    assert (reason is None) if words is None else (words in reason)
+
+
+async def test_an_emergency_stop_suspends_the_job_too(cell):
+    arm = FakeArm(HOME, speed=0.5)
+    ctl = await cell(arm=arm)
+    await ctl.command("start", {"job": motion_job(1, delta=0.2)})
+    await until(lambda: arm.moving, 2.0, "motion")
+    arm.safety_status_bits, arm.safety_mode = 1 << 7, 7
+    await until(lambda: ctl.state == "paused", 2.0, "paused")
+    assert "emergency stop" in ctl.status()["reason"] and not arm.moving
