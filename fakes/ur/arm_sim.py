@@ -393,6 +393,7 @@ class SimulatedArm:
         self.payload = 0.0
         self.payload_cog = np.zeros(3)
         self.planes: list[ContactPlane] = []
+        self.contact_point: np.ndarray | None = None  # in E; None: the TCP touches
         self.force_true = np.zeros(6)
         self.ft_bias = np.concatenate([rng.uniform(-1, 1, 3) * noise.force_bias,
                                        rng.uniform(-1, 1, 3) * noise.torque_bias])
@@ -475,8 +476,12 @@ class SimulatedArm:
         self.repeat_error += (self.repeat_target - self.repeat_error) * min(1.0, dt / 0.1)
         self._update_kinematics()
         self.force_true = np.zeros(6)
-        p = self.B_T_tcp[:3, 3]
-        v = self.tcp_speed[:3]
+        if self.contact_point is None:
+            p, v = self.B_T_tcp[:3, 3], self.tcp_speed[:3]
+        else:  # a fixed point of the tool (e.g. the pressure foot) touches, whatever the TCP is
+            r = self.B_T_E[:3, :3] @ self.contact_point
+            twist = self.J_E @ self.qd
+            p, v = self.B_T_E[:3, 3] + r, twist[:3] + np.cross(twist[3:], r)
         for plane in self.planes:
             self.force_true[:3] += plane.force(p, v)
         reason = None
