@@ -350,3 +350,20 @@ def test_undistortion_lut_inverts_the_distortion():
     assert err.max() < 1e-3
     nod = undistortion_lut(CameraModel(K=K, resolution=(346, 260)))
     assert np.array_equal(nod[0], xs.astype(np.float32))
+
+
+async def test_noise_filter_and_recording_of_what_was_received(cameras, tmp_path):
+    import dv_processing as dv
+
+    rec_path = tmp_path / "received.aedat4"
+    cam = cameras(make_config({"kind": "file", "path": str(REAL_RECORDING), "speed": "max"}, noise_filter=True,
+                              noise_filter_duration_s=0.002), record_path=rec_path)
+    await cam.open()
+    n = sum([len(b) async for b in cam.batches()])
+    await cam.close()
+    assert 0 < n < 78_830 * 0.9  # dv's background-activity filter removed isolated events
+    r = dv.io.MonoCameraRecording(str(rec_path))
+    m = 0
+    while (b := r.getNextEventBatch()) is not None:
+        m += len(b)
+    assert m == 78_830  # the recording holds what was received, before filtering
