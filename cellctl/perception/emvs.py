@@ -582,15 +582,15 @@ def gate_events(u: ArrayLike, v: ArrayLike, t: ArrayLike, track: PoseTrack, K: A
 def dsi_focus(dsi: "DisparitySpaceImage") -> float:
     """Focus of a DSI: the normalised second moment of its ray density, E[D²]/E[D]² (contrast
     maximisation's variance measure): rays that meet raise it, rays that miss each other lower it."""
-    V = dsi.votes
-    m = float(V.mean(dtype=np.float64))
-    return float(np.mean(np.square(V, dtype=np.float64)) / (m * m)) if m > 0 else 0.0
+    V = dsi.votes.reshape(-1)
+    m = float(V.sum(dtype=np.float64)) / V.size
+    return float(np.dot(V, V)) / V.size / (m * m) if m > 0 else 0.0
 
 
 def estimate_event_latency(u: ArrayLike, v: ArrayLike, t: ArrayLike, track: PoseTrack, K: ArrayLike,
                            view: ReferenceView, z_min: float, z_max: float, n_planes: int,
-                           max_latency: float, n_events: int = 60_000,
-                           tolerance: float = 200.0) -> tuple[float, list[tuple[float, float]]]:
+                           max_latency: float, n_events: int = 40_000,
+                           tolerance: float = 300.0) -> tuple[float, list[tuple[float, float]]]:
     """The delay τ between an edge passing a pixel and its event's timestamp, found as the shift of the
     timestamps (events seen at ``t − τ``) that maximises :func:`dsi_focus` (golden-section search over
     ``[0, max_latency]``, timestamp units, to ``tolerance``).
@@ -610,7 +610,7 @@ def estimate_event_latency(u: ArrayLike, v: ArrayLike, t: ArrayLike, track: Pose
     def focus(tau: float) -> float:
         tau = float(round(tau))
         if tau not in seen:
-            dsi.votes[:] = 0.0
+            dsi.votes.fill(0.0)
             dsi.vote(us, vs, ts - np.asarray(tau, dtype=ts.dtype), track, K)
             seen[tau] = dsi_focus(dsi)
         return seen[tau]

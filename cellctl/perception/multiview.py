@@ -61,7 +61,8 @@ class LocalizationConfig:
     pose_step: float = 500.0       # spacing of pose samples (timestamp units; µs → 0.5 ms)
     event_latency: float | None = None  # events lag the edge by this (timestamp units); None: estimate
     max_event_latency: float = 30_000.0  # search range of the estimate (µs: 30 ms, dim light)
-    latency_events: int = 60_000   # events (a subsample) voting in each step of the estimate
+    latency_events: int = 40_000   # events (a subsample) voting in each step of the estimate
+    latency_planes: int = 24       # depth planes of the estimate's DSI
     burst_latency: float = 3000.0  # above this latency (dim light) only the first event of each pixel's
                                    # burst is kept (quiet window: 2 × latency), then latency re-estimated
     hole_diameter_min: float = 0.002
@@ -340,14 +341,14 @@ def localize_workpiece(u: ArrayLike, v: ArrayLike, t: ArrayLike,
         view_l = ReferenceView.covering(track, Km, resolution, cfg.z_min, cfg.z_max, scale=cfg.coarse_scale,
                                         max_size=cfg.max_dsi_size // 2)
         latency, _ = estimate_event_latency(uu, vv, tt, track, Km, view_l, cfg.z_min, cfg.z_max,
-                                            cfg.coarse_planes, cfg.max_event_latency, cfg.latency_events)
+                                            cfg.latency_planes, cfg.max_event_latency, cfg.latency_events)
     else:
         latency = float(cfg.event_latency)
     if cfg.event_latency is None and latency > cfg.burst_latency:
         keep = first_events(uu, vv, tt, resolution, 2.0 * latency)
         uu, vv, tt = uu[keep], vv[keep], tt[keep]
         latency, _ = estimate_event_latency(uu, vv, tt, track, Km, view_l, cfg.z_min, cfg.z_max,
-                                            cfg.coarse_planes, cfg.max_event_latency, cfg.latency_events)
+                                            cfg.latency_planes, cfg.max_event_latency, cfg.latency_events)
     if latency != 0.0:
         tt = tt - np.asarray(round(latency), dtype=tt.dtype)
     tm["latency"] = time.perf_counter() - t0
