@@ -461,7 +461,7 @@ def main() -> None:
                 f"{m}: rms {fmt(row[m]['rms_px'])} p95 {fmt(row[m]['p95_px'])} det {row[m]['detect']:.2f} "
                 f"reacq {fmt(row[m]['reacq_ms'], 0)}" for m in methods), flush=True)
             if v == 0.2 and lux == 400.0:
-                np.save(OUT / "hough_trace_400lx_200mms.npy", ours)
+                np.save(OUT / "hough_trace_400lx_200mms.npy", np.column_stack([ours, rec.truth(ours[:, 0])]))
     perf = throughput_and_latency(get_recording(400.0, 0.2 if 0.2 in speeds else speeds[-1], duration))
     result = {"table": table, "perf": perf, "duration_s": duration, "px_to_mm": PX_TO_MM,
               "bench_wall_s": time.perf_counter() - t_start}
@@ -527,8 +527,11 @@ def plot(table, methods, luxes) -> None:
         o = np.load(tr)
         fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
         tt = (o[:, 0] - o[0, 0]) / 1000
-        ax[0].plot(tt, o[:, 1], label="a (ours)")
-        ax[0].set_ylabel("a (px)")
+        ax[0].plot(tt, o[:, 1] - o[:, 8], label="a − truth")
+        ax[0].plot(tt, o[:, 2] - o[:, 9], label="b − truth")
+        ax[0].plot(tt, o[:, 3] - o[:, 10], label="r − truth")
+        ax[0].set_ylabel("error (px), 400 lx 200 mm/s")
+        ax[0].legend()
         ax[1].plot(tt, o[:, 5], label="confidence")
         ax[1].set_ylabel("confidence")
         ax[2].plot(tt, np.sqrt(o[:, 6]), label="σ_a")
