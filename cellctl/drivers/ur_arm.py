@@ -228,7 +228,7 @@ class UrArm:
         return {"host": c.host, "rate_hz": c.rate_hz, "servo_lookahead_s": c.servo_lookahead_s,
                 "servo_gain": c.servo_gain, "servo_arrival_tolerance": c.servo_arrival_tolerance_rad,
                 "velocity_target_timeout_s": c.velocity_target_timeout_s,
-                "controller_watchdog_hz": c.controller_watchdog_hz,
+                "controller_watchdog_hz": c.controller_watchdog_hz, "nice": c.worker_nice,
                 "limits": {"position_min": lim.position_min, "position_max": lim.position_max,
                            "velocity": [v * c.servo_limit_scale for v in lim.velocity],
                            "acceleration": [v * c.servo_limit_scale for v in lim.acceleration],

@@ -1,0 +1,151 @@
+"""Servo streaming benchmark: UrArm's worker loop against the fake UR controller, idle and under CPU load.
+
+For 125 Hz (UR10, CB3) and 500 Hz (UR10e): the arm follows a servo_velocity stream (a sinusoidal joint
+velocity target refreshed every 20 ms from the event loop, as IBVS does) for DURATION seconds in three
+conditions — idle; a CPU-heavy numpy load in another thread of the daemon's process; the same load in
+another process.  Reported: the worker's servo-loop period (p50, p99, max) and its deadline misses
+(cycles longer than 1.5 periods, i.e. a controller cycle without a fresh setpoint), the fake's count of
+late setpoints and its tracking lag, the asyncio loop lag (5 ms sleeps) in the daemon's process, and the
+CPU use of the fake controller and of the arm worker.  Ratios are against the idle run of the same rate.
+
+    .venv/bin/python bench/servo.py            # 60 s per condition (about 7 minutes)
+    .venv/bin/python bench/servo.py --quick    # 8 s per condition
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import multiprocessing as mp
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from cellctl.drivers.ur_arm import UrArm  # noqa: E402
+from tests.motion.conftest import robot_config, start_fake, stop_fake  # noqa: E402
+
+OUT = ROOT / "bench" / "out"
+
+
+def _cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _numpy_load(stop) -> None:
+    a = np.random.default_rng(0).standard_normal((400, 400))
+    while not stop.is_set():
+        a = np.tanh(a @ a.T / 400.0)
+
+
+def _process_load(stop) -> None:
+    _numpy_load(stop)
+
+
+async def run_condition(profile: str, load: str, duration: float, logs: Path) -> dict:
+    fake = start_fake(logs, profile)
+    arm = UrArm(robot_config(fake, state_timeout_s=0.5, velocity_target_timeout_s=0.25))
+    stop_thread = threading.Event()
+    ctx = mp.get_context("spawn")
+    stop_proc = ctx.Event()
+    loader = None
+    try:
+        await arm.connect(20.0)
+        worker_pid = arm._proc.pid
+        arm.keep_periods = True
+        if load == "thread":
+            loader = threading.Thread(target=_numpy_load, args=(stop_thread,), daemon=True)
+            loader.start()
+        elif load == "process":
+            loader = ctx.Process(target=_process_load, args=(stop_proc,), daemon=True)
+            loader.start()
+        await asyncio.sleep(0.5)
+        fake.hooks.call("reset_stats")
+        arm.servo_periods.clear()
+        cpu0 = (_cpu_seconds(fake.proc.pid), _cpu_seconds(worker_pid), time.monotonic())
+        lags: list[float] = []
+        t0 = time.monotonic()
+        amp = np.array([0.3, 0.2, 0.25, 0.3, 0.3, 0.3])
+        while (now := time.monotonic()) - t0 < duration:
+            phase = 2 * np.pi * 0.25 * (now - t0)
+            await arm.servo_velocity(amp * np.sin(phase + np.arange(6)))
+            t = time.monotonic()
+            await asyncio.sleep(0.005)
+            lags.append(time.monotonic() - t - 0.005)
+            await asyncio.sleep(0.015)
+        cpu1 = (_cpu_seconds(fake.proc.pid), _cpu_seconds(worker_pid), time.monotonic())
+        truth = fake.hooks.state()
+        periods = np.array(arm.servo_periods[1:])
+        await arm.stop(2.0)
+    finally:
+        stop_thread.set()
+        stop_proc.set()
+        if loader is not None:
+            loader.join(5)
+        await arm.close()
+        stop_fake(fake)
+    nominal = 1.0 / (125 if profile == "ur10" else 500)
+    wall = cpu1[2] - cpu0[2]
+    lag = np.array(lags)
+    servo = truth["servo"]
+    return {
+        "profile": profile, "rate_hz": round(1 / nominal), "load": load, "duration_s": round(wall, 1),
+        "cycles": int(periods.size),
+        "period_p50_ms": float(np.percentile(periods, 50) * 1e3), "period_p99_ms": float(np.percentile(periods, 99) * 1e3),
+        "period_max_ms": float(periods.max() * 1e3),
+        "deadline_misses": int(np.sum(periods > 1.5 * nominal)),
+        "miss_rate": float(np.mean(periods > 1.5 * nominal)),
+        "fake_late_setpoints": int(servo["late_setpoints"]), "fake_setpoints": int(servo["setpoints"]),
+        "lag_p50_mrad": servo["lag_p50_rad"] * 1e3, "lag_p95_mrad": servo["lag_p95_rad"] * 1e3,
+        "lag_max_mrad": servo["lag_max_rad"] * 1e3,
+        "loop_lag_p50_ms": float(np.percentile(lag, 50) * 1e3), "loop_lag_p99_ms": float(np.percentile(lag, 99) * 1e3),
+        "loop_lag_max_ms": float(lag.max() * 1e3),
+        "fake_cpu_pct": 100 * (cpu1[0] - cpu0[0]) / wall, "worker_cpu_pct": 100 * (cpu1[1] - cpu0[1]) / wall,
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="8 s per condition instead of 60 s")
+    ap.add_argument("--duration", type=float, default=None)
+    args = ap.parse_args()
+    duration = args.duration or (8.0 if args.quick else 60.0)
+    OUT.mkdir(parents=True, exist_ok=True)
+    logs = OUT / "servo-logs"
+    logs.mkdir(exist_ok=True)
+    rows = []
+    for profile in ("ur10", "ur10e"):
+        for load in ("idle", "thread", "process"):
+            row = asyncio.run(run_condition(profile, load, duration, logs))
+            rows.append(row)
+            print(f"  {profile} {load}: done", flush=True)
+    base = {r["profile"]: r for r in rows if r["load"] == "idle"}
+    hdr = (f"{'rate':>5} {'load':>8} {'cycles':>7} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'misses':>7} "
+           f"{'miss %':>7} {'p99/idle':>8} {'late sp':>7} {'lag p50':>8} {'lag p95':>8} {'lag max':>8} "
+           f"{'loop p99':>8} {'loop max':>8} {'fake cpu':>8} {'wkr cpu':>8}")
+    print(f"\nservo loop over {duration:.0f} s per condition (lag in mrad, loop lag in ms, CPU in % of one core)")
+    print(hdr)
+    for r in rows:
+        ratio = r["period_p99_ms"] / base[r["profile"]]["period_p99_ms"]
+        print(f"{r['rate_hz']:>5} {r['load']:>8} {r['cycles']:>7} {r['period_p50_ms']:>7.2f} {r['period_p99_ms']:>7.2f} "
+              f"{r['period_max_ms']:>7.1f} {r['deadline_misses']:>7} {100 * r['miss_rate']:>7.2f} {ratio:>8.2f} "
+              f"{r['fake_late_setpoints']:>7} {r['lag_p50_mrad']:>8.3f} {r['lag_p95_mrad']:>8.3f} "
+              f"{r['lag_max_mrad']:>8.2f} {r['loop_lag_p99_ms']:>8.2f} {r['loop_lag_max_ms']:>8.1f} "
+              f"{r['fake_cpu_pct']:>8.1f} {r['worker_cpu_pct']:>8.1f}")
+    out = OUT / "servo.json"
+    out.write_text(json.dumps({"duration_s": duration, "rows": rows}, indent=2))
+    print(f"\nwritten {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
