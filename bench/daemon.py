@@ -111,6 +111,10 @@ def main() -> int:
         deadline = time.monotonic() + 10
         while c.call("status")["state"] != "job.moving" and time.monotonic() < deadline:
             time.sleep(0.01)
+        from fakes.ur.hooks import HookClient
+
+        hooks = HookClient(host)
+        tick0 = hooks.state()["tick"]
         t_job0 = time.monotonic()
         st0 = c.call("status")
         s0 = st0["devices"]["arm"]["counters"].get("states", 0)
@@ -121,9 +125,13 @@ def main() -> int:
         dt = time.monotonic() - t_job0
         s1 = st1["devices"]["arm"]["counters"].get("states", 0)
         lag_job = st1["daemon"]["loop_lag"]
+        tick1 = hooks.state()["tick"]
+        hooks.close()
         job_state = st1["state"]
-        c.call("abort", {"reason": "benchmark done"})
-        daemon.wait_state("idle", 20.0)
+        job_reason = st1["reason"]
+        if "abort" in st1["allowed"]:
+            c.call("abort", {"reason": "benchmark done"})
+            daemon.wait_state("idle", 20.0)
         rec = c.call("job", {"id": job_id})
         c.close()
     finally:
@@ -135,9 +143,13 @@ def main() -> int:
         "command_rtt": {"idle": stats_ms(idle_cmd), "job": stats_ms(job_cmd)},
         "loop_lag": {"idle": lag_idle, "job": lag_job},
         "arm_state_rate_hz": (s1 - s0) / dt,
-        "state_during_measurement": job_state,
+        "state_at_end_of_measurement": job_state,
+        "reason": job_reason,
         "job_steps_done": sum(1 for s in rec["steps"] if s["outcome"] == "done"),
         "idle_arm_states_counted": states_idle,
+        "fake_controller_late_cycles_during_job": tick1["late_cycles"] - tick0["late_cycles"],
+        "fake_controller_cycles_expected": 500 * dt,
+        "fake_controller_max_lateness_ms": tick1["max_lateness_s"] * 1e3,
     }
     (out_dir / "daemon.json").write_text(json.dumps(results, indent=2))
     print(f"daemon benchmark ({'quick' if args.quick else 'full'}; UR10e fake at 500 Hz, real UrArm worker)")
@@ -151,7 +163,10 @@ def main() -> int:
           f"{lj['p50_ms'] / max(li['p50_ms'], 1e-3):11.2f}{lj['p99_ms'] / max(li['p99_ms'], 1e-3):11.2f}")
     print(f"loop lag max: idle {li['max_ms']:.2f} ms, job {lj['max_ms']:.2f} ms (timer every 50 ms, last 200 samples)")
     print(f"arm states received by the daemon during the job: {results['arm_state_rate_hz']:.1f} Hz "
-          f"(state {job_state}); moves finished: {results['job_steps_done']}")
+          f"(state at the end {job_state}{f': {job_reason}' if job_reason else ''}); moves finished: {results['job_steps_done']}")
+    print(f"fake controller during the job: {results['fake_controller_late_cycles_during_job']} late cycles of "
+          f"~{results['fake_controller_cycles_expected']:.0f}, max lateness "
+          f"{results['fake_controller_max_lateness_ms']:.1f} ms (its own 500 Hz tick on this loaded machine)")
     print(f"round trips: {n_rt} status + {n_rt // 4} commands per phase; wrote {out_dir / 'daemon.json'}")
     return 0
 

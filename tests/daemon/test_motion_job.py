@@ -138,16 +138,15 @@ def test_stop_finishes_the_step_and_marks_the_job_stopped(cell):
 
 def test_abort_stops_the_arm_now_and_marks_the_job_aborted(cell):
     d, fake, tmp = cell
-    job_id = start(d, job_file(tmp, delta=0.35, scale=0.4))
+    job_id = start(d, job_file(tmp, delta=0.45, scale=0.4))
     at_move(d, job_id, 2)
-    time.sleep(0.2)
     r = cli("abort", "--reason", "test abort", "--socket", d.socket)
     assert r.returncode == 0
     wait_status(d, lambda s: s["state"] == "idle", 10.0)
     assert still(fake)
     rec = d.call("job", {"id": job_id})
     assert rec["status"] == "aborted" and rec["reason"] == "test abort"
-    assert rec["steps"][-1]["outcome"] == "aborted"
+    assert rec["steps"][-1]["outcome"] == "aborted" and rec["steps"][-1]["kind"] == "move"
     target = np.array(rec["steps"][-1]["params"]["q"])
     assert float(np.max(np.abs(np.array(fake.truth()["q"]) - target))) > 0.01  # it did not finish the move
 
