@@ -180,6 +180,24 @@ class DaemonProcess:
         return code
 
 
+def _wait_tool_links(cfg: Any, timeout: float) -> None:
+    """With the whole fake cell: wait until the drill's pty and the mandrel's socketcand port exist."""
+    import socket
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ok = cfg.drill is None or Path(cfg.drill.port).exists()
+        if ok and cfg.mandrel is not None and cfg.mandrel.interface == "socketcand":
+            try:
+                socket.create_connection((cfg.mandrel.host, cfg.mandrel.port), timeout=0.5).close()
+            except OSError:
+                ok = False
+        if ok:
+            return
+        time.sleep(0.1)
+    raise RuntimeError("the fake cell's drill or mandrel unit did not come up")
+
+
 def _bar(fraction: float, width: int = 30) -> str:
     n = int(round(fraction * width))
     return "[" + "#" * n + "." * (width - n) + f"] {fraction * 100:5.1f}%"
@@ -260,6 +278,8 @@ def main(argv: list[str] | None = None) -> int:
         fake.wait_ready()
         for t in tools:
             t.wait_ready()
+        if fake.ready_marker is None:
+            _wait_tool_links(cfg, 30.0)
         daemon = DaemonProcess(cfg_path, tmp / "daemon.log")
         st = daemon.wait_state("idle", 40.0)
         devices = ", ".join(f"{n} {'connected' if d['connected'] else 'NOT connected'}"

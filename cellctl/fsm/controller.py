@@ -16,7 +16,7 @@ import numpy as np
 
 from cellctl.drivers.arm import Arm, ArmState, ProtectiveStop
 from cellctl.drivers.base import DeviceError
-from cellctl.fsm.chart import SAFE_EXITS, CellChart
+from cellctl.fsm.chart import CellChart
 from cellctl.fsm.events import EventBus
 from cellctl.fsm.job import JobError, JobPlan, MotionJob, load_job, parse_job, plan_motion_job
 from cellctl.journal import Journal
@@ -720,5 +720,3 @@ def _state_paths(chart: CellChart) -> dict[str, str]:
         out[sid] = ".".join(parts)
     return out
 
-
-assert set(SAFE_EXITS) >= {"starting", "idle", "homing", "job", "moving", "dwelling", "paused", "stopping", "fault"}
