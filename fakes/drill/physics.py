@@ -250,11 +250,24 @@ class DrillModel:
             self._event("fault", code=code, why=why, rpm=self.s.rpm, feed_pos=self.s.feed_pos)
 
     def step(self, now: float) -> None:
+        """Advance to ``now`` in substeps of at most 2 ms (a starved process keeps wall-clock time; at most
+        0.2 s are simulated at once, e.g. after a freeze)."""
+        dt = now - self._t
+        if dt <= 0:
+            return
+        if dt > 0.2:
+            self._t = now - 0.2
+            dt = 0.2
+        n = max(1, math.ceil(dt / 0.002))
+        t0 = self._t
+        for k in range(1, n + 1):
+            self._substep(t0 + dt * k / n)
+
+    def _substep(self, now: float) -> None:
         s, p = self.s, self.p
         dt = now - self._t
         if dt <= 0:
             return
-        dt = min(dt, 0.02)
         self._t = now
         if s.comm_timeout and now - s.last_request > s.comm_timeout / 1000.0:
             self.set_fault(4, f"no request for {s.comm_timeout} ms")
@@ -330,7 +343,7 @@ class DrillModel:
         # breakthrough: the thrust dropped during the feed
         if s.control & CTRL_FEED_ADVANCE and not s.fault:
             s.peak_thrust = max(s.peak_thrust, s.thrust)
-            if not s.breakthrough and s.peak_thrust > p.breakthrough_min_peak and \
+            if not s.breakthrough and v_feed > 0 and s.peak_thrust > p.breakthrough_min_peak and \
                     s.thrust < p.breakthrough_drop * s.peak_thrust and z > self.thickness * 0.5:
                 s.breakthrough = True
                 self._event("breakthrough", feed_pos=s.feed_pos, tip_depth=z)

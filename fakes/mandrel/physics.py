@@ -233,10 +233,23 @@ class MandrelPhysics:
 
     # ---- dynamics ---------------------------------------------------------------------------------
     def step(self, now: float) -> None:
+        """Advance to ``now`` in substeps of at most 2 ms (a starved process keeps wall-clock time; at most
+        0.2 s are simulated at once, e.g. after a freeze)."""
         dt = now - self._t
         if dt <= 0:
             return
-        dt = min(dt, 0.02)
+        if dt > 0.2:
+            self._t = now - 0.2
+            dt = 0.2
+        n = max(1, math.ceil(dt / 0.002))
+        t0 = self._t
+        for k in range(1, n + 1):
+            self._substep(t0 + dt * k / n)
+
+    def _substep(self, now: float) -> None:
+        dt = now - self._t
+        if dt <= 0:
+            return
         self._t = now
         d, s, p = self.d, self.s, self.p
         self._geo = d_s, e, hole_d, t = self.geometry()

@@ -134,14 +134,19 @@ def wait_until(pred: Callable[[], object], timeout: float, what: str, period: fl
         time.sleep(period)
 
 
-async def await_until(pred: Callable[[], object], timeout: float, what: str, period: float = 0.005) -> object:
-    """Async twin of :func:`wait_until` (keeps the event loop, and the drivers, running)."""
+async def await_until(pred: Callable[[], object], timeout: float, what: str, period: float = 0.005,
+                      task=None) -> object:
+    """Async twin of :func:`wait_until` (keeps the event loop, and the drivers, running). With ``task``:
+    a task that ends first (e.g. with an error) ends the wait with its result or exception."""
     import asyncio
     deadline = time.monotonic() + timeout
     while True:
         v = pred()
         if v:
             return v
+        if task is not None and task.done():
+            task.result()  # raises the task's exception
+            raise AssertionError(f"the task ended before {what}")
         if time.monotonic() > deadline:
             raise AssertionError(f"{what} not within {timeout} s")
         await asyncio.sleep(period)

@@ -66,7 +66,7 @@ async def test_blind_hole_has_no_breakthrough(unit):
 
 async def test_stall_is_seen_within_50ms_and_ends_in_the_safe_state(unit, drill_fake):
     task = asyncio.create_task(unit.drill(DEPTH, FEED, SPEED))
-    await await_until(lambda: drill_fake.hooks("status")["feed_pos_m"] > 0.002, 5, "feed in the material")
+    await await_until(lambda: drill_fake.hooks("status")["feed_pos_m"] > 0.002, 5, "feed in the material", task=task)
     t_stall = drill_fake.hooks("stall", on=True)
     with pytest.raises(DrillFault, match="stall"):
         await task
@@ -82,7 +82,9 @@ async def test_feed_too_fast_for_titanium_is_an_overcurrent_stall(unit, drill_fa
     with pytest.raises(DrillFault, match="current"):
         await unit.drill(DEPTH, 0.007, SPEED)
     assert unit.status().safe
-    # the same feed is fine in aluminium
+    # the same feed is fine in aluminium (after a reset: the unit's own 50 ms filter may have tripped too)
+    await unit.reset_fault()
+    await unit.enable()
     drill_fake.hooks("set_material", name="al2024")
     assert (await unit.drill(DEPTH, 0.007, SPEED)).breakthrough
 
@@ -121,7 +123,7 @@ async def test_the_units_comm_timeout_stops_the_spindle_when_the_driver_goes_sil
     await u.enable()
     task = asyncio.create_task(u.drill(0.02, 0.002, SPEED))  # long and slow
     try:
-        await await_until(lambda: drill_fake.hooks("status")["feed_pos_m"] > 0.002, 5, "feeding")
+        await await_until(lambda: drill_fake.hooks("status")["feed_pos_m"] > 0.002, 5, "feeding", task=task)
         t_silent = time.monotonic()
         await u.close(safe=False)  # the daemon dies: no stop, no more requests
         s = await await_until(lambda: (lambda s: s if s["fault"] == 4 else None)(drill_fake.hooks("status")),

@@ -1,0 +1,107 @@
+"""``python -m fakes.davis --world FILE [--ur-host HOST] [--port 7777]``: the simulated DAVIS346 on the DV stream.
+
+The camera sees the world's plate (``fakes.world.World.davis_scene``) from ``B_T_C = B_T_E · E_T_C``:
+``B_T_E`` is the arm's true flange pose from the fake UR controller's truth stream (``--ur-host``), or,
+without it, a fixed pose 0.5 m in front of the plate centre.  ``E_T_C`` is the world's
+``hand_eye.E_T_C``.  Events are simulated live (``LiveSimulatorSource``) from the moment a client
+connects; the camera clock has its own epoch.  Prints one JSON line ``{"host", "port", "camera"}`` when
+ready, then serves until SIGTERM.  When the simulator is slower than real time (see
+``bench/camera.py``), the stream falls behind the wall clock; timestamps and poses stay consistent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+
+import numpy as np
+
+from cellctl.geometry import pose_to_matrix
+from cellctl.perception.pose_history import PoseHistory
+
+from .server import DvStreamServer, LiveSimulatorSource
+from .simulator import EventSimulator
+
+
+class WorldTrajectory:
+    """Camera poses for the simulator: sim time t → the pose at host time ``start + t`` (clamped)."""
+
+    def __init__(self, server: DvStreamServer, history: PoseHistory | None, fixed_B_T_C: np.ndarray) -> None:
+        self.server = server
+        self.history = history
+        self.fixed = fixed_B_T_C
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        if self.history is None or len(self.history) == 0 or self.server.start_monotonic is None:
+            return np.broadcast_to(self.fixed, t.shape + (4, 4)).copy()
+        lo, hi = self.history.span
+        return self.history.poses_at(np.clip(self.server.start_monotonic + t, lo, hi))
+
+
+def _follow(history: PoseHistory, host: str, port: int) -> None:
+    from fakes.ur.hooks import flange_stream
+
+    def run() -> None:
+        try:
+            for msg in flange_stream(host, rate_hz=500.0, port=port):
+                history.add(float(msg["host_time"]), msg["B_T_E"])
+        except Exception as exc:  # noqa: BLE001 - the camera keeps its last pose, and says why
+            print(f"fakes.davis: flange stream from {host} ended: {exc}", file=sys.stderr, flush=True)
+
+    threading.Thread(target=run, name="flange-stream", daemon=True).start()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m fakes.davis", description=__doc__)
+    ap.add_argument("--world", required=True, help="world file (fakes/world.py), e.g. config/sim/cell.yaml")
+    ap.add_argument("--ur-host", help="follow the true flange pose of the fake UR controller at this address")
+    ap.add_argument("--host", default="127.0.0.1")
+    ap.add_argument("--port", type=int, default=7777, help="DV stream port (config/cell.yaml camera.link.port)")
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    from cellctl.calibration import CameraModel
+    from fakes.world import WorldError, load_world
+
+    try:
+        world = load_world(a.world)
+        scene = world.davis_scene()
+    except (WorldError, OSError, ValueError) as exc:
+        print(f"fakes.davis: {exc}", file=sys.stderr)
+        return 2
+    extra = world.model_extra or {}
+    he = (extra.get("hand_eye") or {}).get("E_T_C") or {"translation": [0, 0, 0], "rotation": [0, 0, 0]}
+    E_T_C = pose_to_matrix(list(he["translation"]) + list(he["rotation"]))
+    cam_cfg = extra.get("camera") or {}
+    if "calibration" in cam_cfg:
+        from cellctl.calibration import load_calibration
+
+        camera = load_calibration(cam_cfg["calibration"])
+    else:
+        camera = CameraModel.pinhole(320.0, 320.0, 173.0, 130.0, (346, 260), name="DAVIS346_00000499")
+    standoff = np.eye(4)
+    standoff[2, 3] = -0.5
+    fixed = scene.plate.B_T_W @ standoff  # 0.5 m in front of the plate centre, looking along its z
+    history = PoseHistory(E_T_C=E_T_C) if a.ur_host else None
+    server = DvStreamServer(None, host=a.host, port=a.port, camera_name=camera.name,
+                            resolution=tuple(camera.resolution))
+    sim = EventSimulator(scene, camera, WorldTrajectory(server, history, fixed), seed=a.seed)
+    server.source = LiveSimulatorSource(sim)
+    if a.ur_host:
+        _follow(history, a.ur_host, world.arm.hook_port)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    server.start()
+    print(json.dumps({"host": server.host, "port": server.port, "camera": camera.name,
+                      "follows": a.ur_host or None}), flush=True)
+    stop.wait()
+    server.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
