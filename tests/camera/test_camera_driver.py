@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from .conftest import REAL_RECORDING, make_config
+from .conftest import REAL_RECORDING, ROOT, make_config, straight_traj
 
 from cellctl.drivers.camera import (CameraFault, CameraNotFound, CameraTimeout, DvEventCamera, EventCamera,
                                     undistortion_lut)
@@ -111,7 +111,6 @@ async def test_pose_at_event_time_matches_ground_truth_at_200_mm_s(servers, came
     from fakes.davis.offline import simulate
     from fakes.davis.scene import Hole, Lighting, Plate, Scene
 
-    from .conftest import straight_traj
 
     model_K = np.array([[320.0, 0, 173.0], [0, 320.0, 130.0], [0, 0, 1]])
     from cellctl.calibration import CameraModel
@@ -367,3 +366,28 @@ async def test_noise_filter_and_recording_of_what_was_received(cameras, tmp_path
     while (b := r.getNextEventBatch()) is not None:
         m += len(b)
     assert m == 78_830  # the recording holds what was received, before filtering
+
+
+async def test_the_camera_fake_of_the_cell_streams_the_world(cameras):
+    """``python -m fakes.davis --world config/sim/cell.yaml``: a live simulated camera the driver reads."""
+    import json
+    import subprocess
+    import sys
+
+
+    proc = subprocess.Popen([sys.executable, "-m", "fakes.davis", "--world", str(ROOT / "config/sim/cell.yaml"),
+                             "--port", "0"], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        ready = json.loads(proc.stdout.readline())
+        cam = cameras(make_config({"kind": "network", "port": ready["port"]}, liveness_timeout_s=3.0))
+        await cam.open()
+        n, _ = await _drain(cam, 50, 10.0)  # a static camera at 400 lx: leak and shot noise only
+        assert n >= 50 and cam.fault is None
+        assert cam.camera_name == ready["camera"]
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
