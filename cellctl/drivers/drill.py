@@ -15,7 +15,6 @@ from typing import Callable, Protocol, runtime_checkable
 
 from pymodbus import FramerType
 from pymodbus.client import AsyncModbusSerialClient
-from pymodbus.exceptions import ModbusException
 
 from cellctl.config.drill import DrillConfig
 

@@ -16,11 +16,10 @@ import threading
 import time
 import tty
 from dataclasses import asdict
-from pathlib import Path
 
 import numpy as np
 
-from cellctl.geometry import pose_to_matrix
+from cellctl.geometry import invert, pose_to_matrix
 
 from .physics import MATERIALS, DrillModel, DrillParams, ModbusError
 from .rtu import SILENT_INTERVAL_S, RtuCounters, crc_ok, expected_request_length, with_crc
@@ -250,7 +249,6 @@ class DrillSlave:
         def place_drill(hole: int = 0, side: int = 1, error_m: list | None = None, standoff_m: float = 0.001) -> None:
             """Drill axis over the nominal nutplate hole ``side`` (±1) of ``hole``, off by ``error_m``."""
             wp, tool = self.world.workpiece, self.world.tool
-            from cellctl.geometry import invert
             ex, ey = error_m or (0.0, 0.0)
             h_T_D = pose_to_matrix([side * wp.nutplate_offset + ex, ey, -standoff_m, 0, 0, 0])
             tool.set_flange_pose(wp.B_T_h(hole) @ h_T_D @ invert(tool.E_T_D))

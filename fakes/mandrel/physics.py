@@ -56,10 +56,6 @@ class MandrelParams:
     target_window: float = 0.00001  # m
     max_velocity: float = 0.050  # m/s
 
-    @property
-    def capture_range(self) -> float:
-        return 0.0  # replaced per hole by MandrelPhysics (depends on the hole diameter)
-
 
 @dataclass
 class Drive402:

@@ -4,7 +4,6 @@ drill, socketcand on loopback for the mandrel), their test hooks, and the real d
 from __future__ import annotations
 
 import json
-import os
 import selectors
 import subprocess
 import sys
