@@ -128,6 +128,44 @@ def vote_event(A, a0, b0, r0, bin_, rbin, h, u, v, amount):
 
 
 @njit(cache=True)
+def _sum3(A):
+    nr, nb, na = A.shape
+    acc = 0.0
+    for k in range(nr):
+        for j in range(nb):
+            for i in range(na):
+                acc += A[k, j, i]
+    return acc
+
+
+@njit(cache=True)
+def _scale3(A, f):
+    nr, nb, na = A.shape
+    for k in range(nr):
+        for j in range(nb):
+            for i in range(na):
+                A[k, j, i] *= f
+
+
+@njit(cache=True)
+def _copy3(src, dst):
+    nr, nb, na = src.shape
+    for k in range(nr):
+        for j in range(nb):
+            for i in range(na):
+                dst[k, j, i] = src[k, j, i]
+
+
+@njit(cache=True)
+def _fill3(A, v):
+    nr, nb, na = A.shape
+    for k in range(nr):
+        for j in range(nb):
+            for i in range(na):
+                A[k, j, i] = v
+
+
+@njit(cache=True)
 def _blur_axis(A, tmp, axis, w):
     """One pass of the 3-tap kernel [w, 1 − 2w, w] along ``axis`` (variance 2w bins², w ≤ 0.25);
     edges replicate."""
@@ -154,7 +192,7 @@ def _blur_axis(A, tmp, axis, w):
             for j in range(nb):
                 for i in range(na):
                     tmp[k, j, i] = c * A[k, j, i] + w * (A[kl, j, i] + A[kh, j, i])
-    A[:, :, :] = tmp
+    _copy3(tmp, A)
 
 
 @njit(cache=True)
@@ -188,7 +226,7 @@ def _roll(A, tmp, dk, dj, di, fill):
                     tmp[k, j, i] = A[kk, jj, ii]
                 else:
                     tmp[k, j, i] = fill
-    A[:, :, :] = tmp
+    _copy3(tmp, A)
 
 
 @njit(cache=True)
@@ -280,15 +318,15 @@ def predict(A, tmp, st, si, cfg, motion):
         st[VAR_A] = 0.0
         st[VAR_B] = 0.0
         st[VAR_R] = 0.0
-    total = A.sum()
+    total = _sum3(A)
     ncell = nr * nb * na
     if total <= 0.0 or not np.isfinite(total):
-        A[:, :, :] = 1.0 / ncell
+        _fill3(A, 1.0 / ncell)
         st[PRIOR] = 1.0
         st[S2] = 0.0
         total = 1.0
     else:
-        A /= total
+        _scale3(A, 1.0 / total)
     st[TOTAL] = 1.0
     # inference bookkeeping (eq. 19 + proximity prior)
     sel = cfg[C_SEL_LOST_PX] if si[LOST] == 1 else cfg[C_SEL_PX]
@@ -330,12 +368,12 @@ def predict(A, tmp, st, si, cfg, motion):
         st[A0] += di * bin_
         st[B0] += dj * bin_
         st[R0] += dk * rbin
-        total = A.sum()
+        total = _sum3(A)
         added = total - 1.0
         if added > 0.0:
             st[PRIOR] = (st[PRIOR] + added) / total
             st[S2] = st[S2] / (total * total)
-        A /= total
+        _scale3(A, 1.0 / total)
     si[T_H] += int(cfg[C_PERIOD_US])
     si[N_PERIODS] += 1
     _refresh_velocity(st, cfg, motion, nb, na)
@@ -377,7 +415,7 @@ def run_events(A, tmp, st, si, cfg, motion, xs, ys, ts, pix_last, pix_count, buf
         t = ts[e]
         while t >= si[T_H] + period:
             if total != 1.0:
-                A /= total
+                _scale3(A, 1.0 / total)
                 st[TOTAL] = 1.0
             predict(A, tmp, st, si, cfg, motion)
             total = 1.0
@@ -437,9 +475,9 @@ def run_events(A, tmp, st, si, cfg, motion, xs, ys, ts, pix_last, pix_count, buf
                 si[BUF_POS] += 1
             st[LOG_G] += math.log1p(w_n * omega * m)
             if total > 1e200:
-                A /= total
+                _scale3(A, 1.0 / total)
                 total = 1.0
-    A /= total
+    _scale3(A, 1.0 / total)
     st[TOTAL] = 1.0
 
 
