@@ -364,6 +364,25 @@ def throughput_and_latency(rec: Rec, rate: float = 1e6, repeats: int = 5):
         run_event_frames(rec, dt_us, False, t, x, y)
         return time.thread_time() - c0
 
+    # worst case for us: only the events near the hole (every one reaches the window and votes)
+    g = rec.truth(rec.t_us)
+    near = np.hypot(rec.x - g[:, 0], rec.y - g[:, 1]) < 17
+    tn, xn, yn = rec.t_us[near], rec.x[near], rec.y[near]
+    e_n = np.arange(rec.t0, rec.t0 + int(rec.duration * 1e6), 1000)
+    i_n = np.searchsorted(tn, e_n)
+    dense = []
+    for _ in range(repeats):
+        trn = HoughTracker(HoughConfig(), intr, g0[:2] + INIT_OFFSET, Z, rec.t0, twist=rec.twist(rec.t0))
+        tot = 0.0
+        for k in range(len(e_n) - 1):
+            trn.set_motion(rec.twist(e_n[k] + 500), Z, t_us=int(e_n[k]))
+            c0 = time.thread_time()
+            trn.process(xn[i_n[k]:i_n[k + 1]], yn[i_n[k]:i_n[k + 1]], tn[i_n[k]:i_n[k + 1]])
+            tot += time.thread_time() - c0
+        dense.append(tot)
+    dense_thr = len(tn) / float(np.median(dense))
+    dense_us_per_vote = float(np.median(dense)) / max(trn.counters["voted"], 1) * 1e6
+
     cv1_cpu = float(np.median([thread_cost(1000) for _ in range(repeats)]))
     cv10_cpu = float(np.median([thread_cost(10_000) for _ in range(repeats)]))
     ours_cpu = float(np.median(cpu_runs))
@@ -374,6 +393,8 @@ def throughput_and_latency(rec: Rec, rate: float = 1e6, repeats: int = 5):
             "latency_max_us": float(np.median(maxs)), "loadavg_1min": load,
             "counters": counters, "opencv_ev1ms_cpu_s": cv1, "opencv_ev10ms_cpu_s": cv10,
             "ratio_ours_to_ev1ms": cpu / cv1, "ratio_ours_to_ev10ms": cpu / cv10,
+            "dense_throughput_cpu_ev_s": dense_thr, "dense_us_per_voting_event": dense_us_per_vote,
+            "dense_voted_fraction": trn.counters["voted"] / max(len(tn), 1),
             "cpu_time_ours_s": ours_cpu, "cpu_time_ev1ms_s": cv1_cpu, "cpu_time_ev10ms_s": cv10_cpu,
             "cpu_ratio_ours_to_ev1ms": ours_cpu / cv1_cpu, "cpu_ratio_ours_to_ev10ms": ours_cpu / cv10_cpu}
 
@@ -493,7 +514,8 @@ def print_tables(table, perf, methods) -> None:
           " median of repeats; the machine is shared: see loadavg)")
     for k in ("events", "stream_rate_ev_s", "cpu_s", "throughput_ev_s", "throughput_best_ev_s",
               "throughput_cpu_ev_s", "latency_p50_us", "latency_p99_us", "latency_max_us", "latency_cpu_p50_us",
-              "latency_cpu_p99_us", "loadavg_1min", "cpu_time_ours_s", "cpu_time_ev1ms_s", "cpu_time_ev10ms_s",
+              "latency_cpu_p99_us", "loadavg_1min", "dense_throughput_cpu_ev_s", "dense_us_per_voting_event",
+              "dense_voted_fraction", "cpu_time_ours_s", "cpu_time_ev1ms_s", "cpu_time_ev10ms_s",
               "cpu_ratio_ours_to_ev1ms", "cpu_ratio_ours_to_ev10ms", "opencv_ev1ms_cpu_s", "opencv_ev10ms_cpu_s", "ratio_ours_to_ev1ms",
               "ratio_ours_to_ev10ms"):
         v = perf[k]
