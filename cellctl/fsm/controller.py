@@ -253,6 +253,8 @@ class CellController:
             result["job_id"] = self.job_id
         if note:
             result["note"] = note
+        if self.job_id is not None:
+            result["job"] = self.job_info()
         return result
 
     def _plan_from_params(self, params: dict[str, Any]) -> JobPlan:

@@ -127,28 +127,35 @@ def test_stop_finishes_the_step_and_marks_the_job_stopped(cell):
     d, fake, tmp = cell
     job_id = start(d, job_file(tmp, delta=0.25, scale=0.5))
     at_move(d, job_id, 2)
-    r = cli("stop", "--socket", d.socket)
-    assert r.returncode == 0 and "after its current step" in r.stdout
+    r = cli("stop", "--json", "--socket", d.socket)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
+    assert "after its current step" in res["note"]
+    cursor = res["job"]["cursor"]  # the step running when the stop was accepted
     wait_status(d, lambda s: s["state"] == "idle", 20.0)
     rec = d.call("job", {"id": job_id})
     assert rec["status"] == "stopped"
-    assert rec["steps"][-1]["outcome"] == "done" and rec["steps"][-1]["kind"] == "move"
-    np.testing.assert_allclose(fake.truth()["q"], rec["steps"][-1]["params"]["q"], atol=2e-3)
+    assert [s["idx"] for s in rec["steps"]][-1] == cursor  # it finished, nothing after it started
+    assert [s["outcome"] for s in rec["steps"]] == ["done"] * len(rec["steps"])
+    last_move = [s for s in rec["steps"] if s["kind"] == "move"][-1]
+    np.testing.assert_allclose(fake.truth()["q"], last_move["params"]["q"], atol=2e-3)
 
 
 def test_abort_stops_the_arm_now_and_marks_the_job_aborted(cell):
     d, fake, tmp = cell
     job_id = start(d, job_file(tmp, delta=0.45, scale=0.4))
     at_move(d, job_id, 2)
-    r = cli("abort", "--reason", "test abort", "--socket", d.socket)
-    assert r.returncode == 0
+    res = d.call("abort", {"reason": "test abort"})  # the client library: no CLI start-up delay mid-move
+    cursor = res["job"]["cursor"]
     wait_status(d, lambda s: s["state"] == "idle", 10.0)
     assert still(fake)
     rec = d.call("job", {"id": job_id})
     assert rec["status"] == "aborted" and rec["reason"] == "test abort"
-    assert rec["steps"][-1]["outcome"] == "aborted" and rec["steps"][-1]["kind"] == "move"
-    target = np.array(rec["steps"][-1]["params"]["q"])
-    assert float(np.max(np.abs(np.array(fake.truth()["q"]) - target))) > 0.01  # it did not finish the move
+    last = rec["steps"][-1]
+    assert last["idx"] == cursor and last["outcome"] == "aborted"
+    assert last["kind"] == "move"  # aborted within milliseconds of the move's start: it did not finish
+    target = np.array(last["params"]["q"])
+    assert float(np.max(np.abs(np.array(fake.truth()["q"]) - target))) > 0.01
 
 
 def test_protective_stop_suspends_and_resume_works_only_after_it_is_cleared(cell):
@@ -196,7 +203,7 @@ def test_sigkill_mid_job_then_restart_shows_it_interrupted_and_does_not_move(tmp
             d.wait_ready()
             wait_status(d, lambda s: s["state"] == "idle", 20.0)
             job_id = start(d, job_file(tmp_path, delta=0.3, scale=0.5))
-            at_move(d, job_id, 2)
+            cursor = at_move(d, job_id, 2)["job"]["cursor"]
             d.proc.send_signal(signal.SIGKILL)
             d.proc.wait(5)
         finally:
@@ -210,9 +217,10 @@ def test_sigkill_mid_job_then_restart_shows_it_interrupted_and_does_not_move(tmp
             d2.wait_ready()
             st = wait_status(d2, lambda s: s["state"] == "idle", 20.0)
             rec = st["recovered"][0]
-            assert rec["job_id"] == job_id and rec["last_finished_step"] == 1
+            # killed while moving at ``cursor`` (it may just have finished in the milliseconds before the kill)
+            assert rec["job_id"] == job_id and rec["last_finished_step"] in (cursor - 1, cursor)
             job = d2.call("job", {"id": job_id})
-            assert job["status"] == "interrupted" and "after step 1" in job["reason"]
+            assert job["status"] == "interrupted" and f"after step {rec['last_finished_step']}" in job["reason"]
             assert [s["outcome"] for s in job["steps"]][-1] == "interrupted"
             time.sleep(0.5)
             np.testing.assert_allclose(fake.truth()["q"], q_before, atol=1e-4)  # the arm was not moved
