@@ -2,18 +2,25 @@
 
 Pipeline (``docs/emvs.md`` has the formulation and where it departs from the paper):
 
-1. **Coarse sweep** — a DSI over the whole depth range ``[z_min, z_max]`` of a reference view at the
-   scan's mean pose, voted by a subsample of the events; its semi-dense depth map (plate edges, holes,
-   texture) gives the plate's plane by RANSAC.
-2. **Plate-facing sweep** — a second DSI whose reference view looks along the plate normal, with depth
-   planes only within ``±plate_margin`` of the plate: every event votes, each into a few planes.
+0. **Latency** — the events' delay behind the edges (milliseconds in dim light) is the timestamp shift
+   that best focuses a coarse sweep (:func:`estimate_event_latency`); in dim light only the first
+   event of each pixel's burst is kept (:func:`first_events`) and the delay estimated again.
+1. **Coarse sweep** — a DSI over the volume of interest ``[z_min, z_max]`` of a reference view at the
+   scan's mean pose, voted by a subsample of the events; planes through its dense voxels (sequential
+   RANSAC, normals near the view axis) are the plate hypotheses, nearest first.
+2. **Plate-facing sweep** — per hypothesis, a DSI whose reference view looks along the plane's normal,
+   with depth planes only within ``±plate_margin`` of it (each event votes into a few planes),
+   voted by a subsample; the plate is the nearest hypothesis that holds ≥ 3 holes (the table behind
+   the plate can hold more texture).
 3. **Candidates** — blob-shaped local maxima of its confidence map (a ring of rim rays focuses into a
-   blob; a straight edge into a ridge, rejected by the Hessian test).
+   blob; a straight edge into a ridge, rejected by the Hessian test at the largest hole's scale).
 4. **Clusters** — the events whose rays pass through each candidate's voxel (:func:`gate_events`).
-5. **Per cluster** — DLT (eqs. 10–13, :mod:`dlt`) and a rim circle fitted to the rays
-   (:mod:`circle3d`); hole or not by radius, residual, angular coverage and balance.
-6. **Plane** — RANSAC + SVD through the hole centres (:mod:`plane`); off-plane holes are rejected,
-   the circles are refitted with the plane's normal, and ``B_T_W`` and every ``B_T_h_i`` follow.
+5. **Per cluster** — a rim circle fitted to the rays (:mod:`circle3d`), in the hypothesis' plane, then
+   free; hole or not by radius, residual, angular coverage, balance, ring contrast and support.  The
+   DLT point (eqs. 10–13, :mod:`dlt`) of the same cluster is kept for comparison.
+6. **Refinement and plane** — all events of each hole's cluster, RANSAC + SVD through the hole
+   centres (:mod:`plane`), off-plane holes rejected, circles refitted with the plane's normal (or, where
+   blurred rims do not fix depth, in the plane through the DLT points), ``B_T_W`` and every ``B_T_h_i``.
 
 The number of holes and their layout are not known in advance.
 """
@@ -63,8 +70,9 @@ class LocalizationConfig:
     max_event_latency: float = 30_000.0  # search range of the estimate (µs: 30 ms, dim light)
     latency_events: int = 40_000   # events (a subsample) voting in each step of the estimate
     latency_planes: int = 24       # depth planes of the estimate's DSI
-    burst_latency: float = 3000.0  # above this latency (dim light) only the first event of each pixel's
-                                   # burst is kept (quiet window: 2 × latency), then latency re-estimated
+    burst_latency: float = 3000.0  # above this latency (dim light), if it shifts the image by more than
+                                   # half a pixel, only the first event of each pixel's burst is kept
+                                   # (quiet window: 2 × latency), then latency re-estimated
     hole_diameter_min: float = 0.002
     hole_diameter_max: float = 0.014
     min_separation: float = 0.02   # two holes are at least this far apart, centre to centre (m)
@@ -344,7 +352,11 @@ def localize_workpiece(u: ArrayLike, v: ArrayLike, t: ArrayLike,
                                             cfg.latency_planes, cfg.max_event_latency, cfg.latency_events)
     else:
         latency = float(cfg.event_latency)
-    if cfg.event_latency is None and latency > cfg.burst_latency:
+    # the lag matters where it moves the image: speed × latency against a pixel's footprint (a slow scan
+    # observes the latency poorly, and needs no burst filter)
+    speed = float(np.median(np.linalg.norm(np.diff(track.C, axis=0), axis=1) / np.diff(track.t)))
+    footprint = 0.5 * (cfg.z_min + cfg.z_max) / float(0.5 * (Km[0, 0] + Km[1, 1]))
+    if cfg.event_latency is None and latency > cfg.burst_latency and speed * latency > 0.5 * footprint:
         keep = first_events(uu, vv, tt, resolution, 2.0 * latency)
         uu, vv, tt = uu[keep], vv[keep], tt[keep]
         latency, _ = estimate_event_latency(uu, vv, tt, track, Km, view_l, cfg.z_min, cfg.z_max,
