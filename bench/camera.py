@@ -113,12 +113,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs (~1 min)")
     args = ap.parse_args()
-    out = {"simulator": bench_simulator(args.quick)}
-    print("\n== simulator real-time factor (sim s / wall s; >1 = faster than real time)")
-    print(f"{'case':28s} {'thr':>3s} {'RTF':>6s} {'Mev/sim-s':>10s} {'px/s':>6s} {'steps/sim-s':>11s}")
-    for r in out["simulator"]:
-        print(f"{r['case']:28s} {r['threads']:3d} {r['rtf_median']:6.2f} {r['events_per_sim_s'] / 1e6:10.3f} "
-              f"{r['image_speed_px_s']:6.0f} {r['render_steps_per_sim_s']:11.0f}")
+    out = {}
+    import os
+
+    out["load_average_at_start"] = os.getloadavg()
     ingest = []
     for rate, dur in ([(1e6, 3.0), (4e6, 2.0)] if args.quick else [(1e6, 10.0), (4e6, 3.0), (8e6, 3.0)]):
         ingest.append(asyncio.run(_ingest(rate, dur)))
@@ -131,6 +129,13 @@ def main() -> None:
         print(f"{r['offered_Mev_s']:11.1f} {r['received_Mev_s']:9.2f} {r['received'] / max(r['sent'], 1):10.4f} "
               f"{r['dropped_worker'] + r['dropped_queue']:7d} {r['server_max_lag_ms']:10.1f} "
               f"{r['latency_ms_p50']:10.2f} {r['latency_ms_p99']:10.2f}")
+    # the simulator after the ingest runs: its numba threads (threads=2) must not disturb them
+    out["simulator"] = bench_simulator(args.quick)
+    print("\n== simulator real-time factor (sim s / wall s; >1 = faster than real time)")
+    print(f"{'case':28s} {'thr':>3s} {'RTF':>6s} {'Mev/sim-s':>10s} {'px/s':>6s} {'steps/sim-s':>11s}")
+    for r in out["simulator"]:
+        print(f"{r['case']:28s} {r['threads']:3d} {r['rtf_median']:6.2f} {r['events_per_sim_s'] / 1e6:10.3f} "
+              f"{r['image_speed_px_s']:6.0f} {r['render_steps_per_sim_s']:11.0f}")
     od = ROOT / "bench" / "out"
     od.mkdir(parents=True, exist_ok=True)
     (od / "camera.json").write_text(json.dumps(out, indent=2))

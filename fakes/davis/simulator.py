@@ -37,7 +37,7 @@ class StepConfig:
 
     max_flow_px: float = 2.0  # image motion per global render step (<= smallest feature + 1 px)
     max_dlog_fraction: float = 0.5  # per-pixel log change per sample, as a fraction of C
-    max_step_s: float = 0.005
+    max_step_s: float = 0.02  # also bounds the low-pass and noise sampling interval
     min_step_s: float = 10e-6
     noise_rate_update_s: float = 0.01
     threads: int = 1  # numba threads for the full-frame kernels (serial is faster on a loaded machine)
