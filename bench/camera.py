@@ -48,13 +48,18 @@ def bench_simulator(quick: bool) -> list[dict]:
     cam = CameraModel.pinhole(320, 320, 173, 130, (346, 260))
     holes = [Hole(x, y, 0.0048) for x in np.arange(-0.25, 0.26, 0.05) for y in (-0.1, 0.0, 0.1)]
     scene = Scene(plate=Plate(holes=holes), lighting=Lighting(400.0))
-    cases = [("track 25 mm/s @ 75 mm", 0.075, 0.025, -0.005), ("track 100 mm/s @ 75 mm", 0.075, 0.1, -0.02),
-             ("track 200 mm/s @ 75 mm", 0.075, 0.2, -0.04), ("scan 1.5 m/s @ 0.5 m", 0.5, 1.5, -0.3)]
+    cases = [("track 25 mm/s @ 75 mm", 0.075, 0.025, -0.005, None),
+             ("track 100 mm/s @ 75 mm", 0.075, 0.1, -0.02, None),
+             ("track 200 mm/s @ 75 mm", 0.075, 0.2, -0.04, None),
+             ("track 200 mm/s, ROI 128x128", 0.075, 0.2, -0.04, (109, 66, 237, 194)),
+             ("scan 1.5 m/s @ 0.5 m", 0.5, 1.5, -0.3, None)]
     sim_s = 0.1 if quick else 0.3
     rows = []
     for threads in (1, 2):
-        for name, z, v, x0 in cases:
-            sim = EventSimulator(scene, cam, _traj(z, v, x0), seed=0, steps=StepConfig(threads=threads))
+        for name, z, v, x0, roi in cases:
+            if roi is not None and threads > 1:
+                continue
+            sim = EventSimulator(scene, cam, _traj(z, v, x0), seed=0, steps=StepConfig(threads=threads, roi=roi))
             sim.advance(0.01)  # compile / warm up
             reps = []
             n_ev = 0

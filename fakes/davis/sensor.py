@@ -244,6 +244,7 @@ class EventSensor:
         self._b = np.empty(n_pixels)
         self._fire = np.empty(n_pixels, dtype=np.uint8)
         self._shot_cdf: NDArray[np.float64] | None = None
+        self._noise_mask: NDArray[np.bool_] | None = None
         self._shot_total = 0.0
 
     def reset(self, L: NDArray[np.float64]) -> None:
@@ -252,11 +253,18 @@ class EventSensor:
         self.ref[:] = L - self.rng.random(self.n) * self.c_on * 0.999
         self.update_noise_rates(L)
 
+    def restrict_noise_to(self, pixels: NDArray[np.int64]) -> None:
+        """Noise events only from these pixels (a simulated region of interest)."""
+        self._noise_mask = np.zeros(self.n, dtype=bool)
+        self._noise_mask[pixels] = True
+
     def update_noise_rates(self, L: NDArray[np.float64]) -> None:
         """Shot-noise rates from the current photocurrent (call every ~10 ms of simulated time)."""
         p = self.params
         rate = np.minimum(p.shot_noise_hz_1lux / np.exp(L), p.shot_noise_max_hz)
         rate = rate + np.where(self.hot, p.hot_pixel_hz, 0.0)
+        if self._noise_mask is not None:
+            rate = np.where(self._noise_mask, rate, 0.0)
         cdf = np.cumsum(rate)
         self._shot_total = float(cdf[-1]) if cdf.size else 0.0
         self._shot_cdf = cdf

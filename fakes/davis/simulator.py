@@ -41,6 +41,9 @@ class StepConfig:
     min_step_s: float = 10e-6
     noise_rate_update_s: float = 0.01
     threads: int = 1  # numba threads for the full-frame kernels (serial is faster on a loaded machine)
+    # Simulate only the pixels u0 <= x < u1, v0 <= y < v1 (e.g. a tracking window): much faster; no
+    # event (signal or noise) outside it.  None: the whole sensor.
+    roi: tuple[int, int, int, int] | None = None
 
 
 @nb.njit(cache=True)
@@ -95,17 +98,33 @@ class EventSimulator:
                                    else 1_500_000_000_000_000 + int(self.rng.integers(0, 10**14)))
         self.t = 0.0
         self.pose = self._poses(np.array([0.0]))[0]
-        self.L = self.renderer.render(self.pose)
-        self.sensor.reset(self.L)
+        if self.steps.roi is None:
+            self.pix = self.renderer.all_idx
+        else:
+            u0, v0, u1, v1 = (int(v) for v in self.steps.roi)
+            if not (0 <= u0 < u1 <= self.width and 0 <= v0 < v1 <= self.height):
+                raise ValueError(f"StepConfig.roi {self.steps.roi} must lie within the sensor "
+                                 f"{self.width}x{self.height} as (u0, v0, u1, v1), u0 < u1, v0 < v1")
+            vv, uu = np.mgrid[v0:v1, u0:u1]
+            self.pix = (vv * self.width + uu).ravel().astype(np.int64)
+        self._full = self.pix.size == self.renderer.n_pixels
+        self.L = self.renderer.render(self.pose, self.pix)  # log intensity per simulated pixel (by position)
+        self._L_full = np.zeros(self.renderer.n_pixels)
+        self._L_full[self.pix] = self.L
+        self.sensor.reset(self._L_full)
+        if not self._full:
+            self.sensor.restrict_noise_to(self.pix)
+            self.sensor.update_noise_rates(self._L_full)
         self._dt = self.steps.max_step_s / 8
         self._next_noise_update = self.steps.noise_rate_update_s
-        gx, gy = np.meshgrid(np.linspace(0, self.width - 1, 9), np.linspace(0, self.height - 1, 7))
+        ux0, vy0, ux1, vy1 = self.steps.roi if self.steps.roi is not None else (0, 0, self.width, self.height)
+        gx, gy = np.meshgrid(np.linspace(ux0, ux1 - 1, 9), np.linspace(vy0, vy1 - 1, 7))
         self._flow_idx = (np.round(gy).astype(np.int64) * self.width + np.round(gx).astype(np.int64)).ravel()
         self.step_times: list[float] = [0.0]
         self.step_poses: list[NDArray[np.float64]] = [self.pose]
         self.n_render_steps = 0
         self.n_pixel_renders = 0
-        self._order = np.empty(self.renderer.n_pixels, dtype=np.int64)
+        self._order = np.empty(self.pix.size, dtype=np.int64)
         self._offsets = np.zeros(int(np.log2(_SUB)) + 2, dtype=np.int64)
 
     def _poses(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -142,27 +161,29 @@ class EventSimulator:
         t0 = self.t
         fr = np.arange(1, _SUB + 1) / _SUB
         poses = self._poses(t0 + dt * fr)
-        L1 = r.render(poses[-1])
+        pix = self.pix
+        L1 = r.render(poses[-1], pix)
         self.n_render_steps += 1
-        self.n_pixel_renders += r.n_pixels
+        self.n_pixel_renders += pix.size
         max_dlog = self.steps.max_dlog_fraction * self.params.contrast_threshold
         n_levels = int(np.log2(_SUB))
         _classify(self.L, L1, max_dlog, n_levels, self._order, self._offsets)
-        order, off = self._order, self._offsets
+        order, off = self._order, self._offsets  # positions in pix, grouped by refinement level
         parts = []
-        if off[1] == r.n_pixels:
-            parts.append(sens.step(r.all_idx, self.L, L1, t0, dt))
+        if off[1] == pix.size:
+            parts.append(sens.step(pix, self.L, L1, t0, dt))
         else:
             rest = order[off[0]:off[1]]
-            parts.append(sens.step(rest, self.L[rest], L1[rest], t0, dt))
+            parts.append(sens.step(pix[rest], self.L[rest], L1[rest], t0, dt))
             for lev in range(1, n_levels + 1):
-                idx = order[off[lev]:off[lev + 1]]
-                if idx.size == 0:
+                pos = order[off[lev]:off[lev + 1]]
+                if pos.size == 0:
                     continue
+                idx = pix[pos]
                 n = 2 ** lev
                 samples = np.empty((n + 1, idx.size))
-                samples[0] = self.L[idx]
-                samples[n] = L1[idx]
+                samples[0] = self.L[pos]
+                samples[n] = L1[pos]
                 r.render_many(poses[np.arange(1, n) * (_SUB // n) - 1], idx, samples[1:n])
                 self.n_pixel_renders += idx.size * (n - 1)
                 parts.append(sens.step_sequence(idx, samples, t0, dt))
@@ -174,7 +195,8 @@ class EventSimulator:
         self.step_times.append(self.t)
         self.step_poses.append(self.pose)
         if self.t >= self._next_noise_update:
-            sens.update_noise_rates(self.L)
+            self._L_full[pix] = self.L
+            sens.update_noise_rates(self._L_full)
             self._next_noise_update = self.t + self.steps.noise_rate_update_s
         t = np.concatenate([p[0] for p in parts])
         if t.size == 0:

@@ -163,3 +163,20 @@ def test_adaptive_steps_follow_image_speed(camera_model):
     assert slow.n_render_steps <= 0.05 / slow.steps.max_step_s + 2  # bounded by the longest step
     dts = np.diff(fast.step_times[2:])
     assert np.all(dts * 853.3 <= 2.0 + 1e-6)
+
+
+def test_region_of_interest_simulates_the_same_events_inside_it(camera_model):
+    from fakes.davis.simulator import StepConfig
+
+    scene = Scene(plate=Plate(holes=[Hole(0.0, 0.0, 0.0048)]), lighting=Lighting(400.0))
+    traj = straight_traj(0.075, vx=0.05, x0=-0.002)
+    roi = (133, 90, 213, 170)
+    full = simulate(scene, camera_model, traj, duration=0.05, seed=1)
+    part = simulate(scene, camera_model, traj, duration=0.05, seed=1, steps=StepConfig(roi=roi))
+    e = full.events
+    inside = (e["x"] >= 133) & (e["x"] < 213) & (e["y"] >= 90) & (e["y"] < 170)
+    p = part.events
+    assert ((p["x"] >= 133) & (p["x"] < 213) & (p["y"] >= 90) & (p["y"] < 170)).all()
+    assert abs(len(p) - inside.sum()) <= 0.02 * inside.sum() + 5  # the same pixels fire (noise differs)
+    with pytest.raises(ValueError, match=r"StepConfig.roi"):
+        simulate(scene, camera_model, traj, duration=0.01, steps=StepConfig(roi=(0, 0, 400, 10)))
