@@ -4,8 +4,8 @@ For 125 Hz (UR10, CB3) and 500 Hz (UR10e): the arm follows a servo_velocity stre
 velocity target refreshed every 20 ms from the event loop, as IBVS does) for DURATION seconds in three
 conditions — idle; a CPU-heavy numpy load in another thread of the daemon's process; the same load in
 another process.  Reported: the worker's servo-loop period (p50, p99, max) and its deadline misses
-(cycles longer than 1.5 periods, i.e. a controller cycle without a fresh setpoint), the fake's count of
-late setpoints and its tracking lag, the asyncio loop lag (5 ms sleeps) in the daemon's process, and the
+(worker cycles longer than 1.5 periods), the controller cycles without a fresh setpoint as the fake
+counts them, its tracking lag over regular stretches of the stream, the asyncio loop lag (5 ms sleeps) in the daemon's process, and the
 CPU use of the fake controller and of the arm worker.  Ratios are against the idle run of the same rate.
 
     .venv/bin/python bench/servo.py            # 60 s per condition (about 7 minutes)
@@ -104,7 +104,7 @@ async def run_condition(profile: str, load: str, duration: float, logs: Path) ->
         "period_max_ms": float(periods.max() * 1e3),
         "deadline_misses": int(np.sum(periods > 1.5 * nominal)),
         "miss_rate": float(np.mean(periods > 1.5 * nominal)),
-        "fake_late_setpoints": int(servo["late_setpoints"]), "fake_setpoints": int(servo["setpoints"]),
+        "fake_missed_cycles": int(servo["missed_cycles"]), "fake_setpoints": int(servo["setpoints"]),
         "lag_p50_mrad": servo["lag_p50_rad"] * 1e3, "lag_p95_mrad": servo["lag_p95_rad"] * 1e3,
         "lag_max_mrad": servo["lag_max_rad"] * 1e3,
         "loop_lag_p50_ms": float(np.percentile(lag, 50) * 1e3), "loop_lag_p99_ms": float(np.percentile(lag, 99) * 1e3),
@@ -130,7 +130,7 @@ def main() -> int:
             print(f"  {profile} {load}: done", flush=True)
     base = {r["profile"]: r for r in rows if r["load"] == "idle"}
     hdr = (f"{'rate':>5} {'load':>8} {'cycles':>7} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'misses':>7} "
-           f"{'miss %':>7} {'p99/idle':>8} {'late sp':>7} {'lag p50':>8} {'lag p95':>8} {'lag max':>8} "
+           f"{'miss %':>7} {'p99/idle':>8} {'missed':>7} {'lag p50':>8} {'lag p95':>8} {'lag max':>8} "
            f"{'loop p99':>8} {'loop max':>8} {'fake cpu':>8} {'wkr cpu':>8}")
     print(f"\nservo loop over {duration:.0f} s per condition (lag in mrad, loop lag in ms, CPU in % of one core)")
     print(hdr)
@@ -138,7 +138,7 @@ def main() -> int:
         ratio = r["period_p99_ms"] / base[r["profile"]]["period_p99_ms"]
         print(f"{r['rate_hz']:>5} {r['load']:>8} {r['cycles']:>7} {r['period_p50_ms']:>7.2f} {r['period_p99_ms']:>7.2f} "
               f"{r['period_max_ms']:>7.1f} {r['deadline_misses']:>7} {100 * r['miss_rate']:>7.2f} {ratio:>8.2f} "
-              f"{r['fake_late_setpoints']:>7} {r['lag_p50_mrad']:>8.3f} {r['lag_p95_mrad']:>8.3f} "
+              f"{r['fake_missed_cycles']:>7} {r['lag_p50_mrad']:>8.3f} {r['lag_p95_mrad']:>8.3f} "
               f"{r['lag_max_mrad']:>8.2f} {r['loop_lag_p99_ms']:>8.2f} {r['loop_lag_max_ms']:>8.1f} "
               f"{r['fake_cpu_pct']:>8.1f} {r['worker_cpu_pct']:>8.1f}")
     out = OUT / "servo.json"

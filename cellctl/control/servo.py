@@ -10,8 +10,8 @@ joint setpoint for ``servoJ``.  It has two modes:
   commanded joint velocities with bounded acceleration and jerk.
 
 ruckig's community edition ignores position limits, so they are checked here: a position target outside
-the limits is refused, in velocity mode every joint's velocity target is cut to zero when its braking
-distance would cross a limit, and every emitted setpoint is verified (:class:`JointLimitError`).
+the limits is refused, in velocity mode every joint's velocity target is cut to zero when its jerk-limited
+braking (ruckig, from the current state) would end beyond a limit, and every emitted setpoint is verified (:class:`JointLimitError`).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from cellctl.config.robot import JointLimits
 
@@ -93,6 +93,13 @@ class JointServo:
         self._qdd = np.zeros(6)
         self._velocity_target = np.zeros(6)
         self._apply_limits(1.0, None)
+        self._brake_otg = Ruckig(6)
+        self._brake_traj = Trajectory(6)
+        self._brake_inp = InputParameter(6)
+        self._brake_inp.control_interface = ControlInterface.Velocity
+        self._brake_inp.synchronization = Synchronization.No  # each joint brakes as fast as it can
+        self._brake_inp.target_velocity = [0.0] * 6
+        self._brake_inp.target_acceleration = [0.0] * 6
 
     # -- setup ------------------------------------------------------------------------------------------------
     def reset(self, q: ArrayLike, qd: ArrayLike | None = None, qdd: ArrayLike | None = None) -> None:
@@ -153,17 +160,23 @@ class JointServo:
 
     # -- the cycle -------------------------------------------------------------------------------------------
     def _guard_velocity(self) -> Array:
-        """Velocity targets cut to zero for joints whose braking distance would cross a limit."""
+        """Velocity targets cut to zero for joints whose jerk-limited braking (computed by ruckig from the
+        current state, one period late) would end beyond a position limit."""
         v = self._velocity_target.copy()
-        q, qd = self._q, self._qd
-        a = self.limits.acceleration
-        j = self.limits.jerk
-        brake = qd * np.abs(qd) / (2.0 * a) + qd * (a / j)  # trapezoid braking plus the jerk ramp
+        b = self._brake_inp
+        b.current_position = (self._q + self._qd * self.dt).tolist()
+        b.current_velocity = self._qd.tolist()
+        b.current_acceleration = self._qdd.tolist()
+        b.max_velocity = self.inp.max_velocity
+        b.max_acceleration = self.inp.max_acceleration
+        b.max_jerk = self.inp.max_jerk
+        self._brake_otg.calculate(b, self._brake_traj)
+        stop = np.array(self._brake_traj.at_time(self._brake_traj.duration)[0])
         lo = self.limits.position_min + self.limits.margin
         hi = self.limits.position_max - self.limits.margin
-        toward_hi = (v > 0) & (q + np.maximum(brake, 0.0) + v * self.dt >= hi)
-        toward_lo = (v < 0) & (q + np.minimum(brake, 0.0) + v * self.dt <= lo)
-        v[toward_hi | toward_lo] = 0.0
+        slack = np.abs(self._qd) * self.dt + 1e-4  # the target acts one period later than predicted
+        over = ((v > 0) | (self._qd > 0)) & (stop >= hi - slack) | ((v < 0) | (self._qd < 0)) & (stop <= lo + slack)
+        v[over] = 0.0
         return v
 
     def step(self) -> ServoSample:

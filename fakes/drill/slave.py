@@ -12,6 +12,7 @@ import os
 import random
 import select
 import struct
+import termios
 import threading
 import time
 import tty
@@ -45,9 +46,9 @@ class DrillSlave:
         wp = world.workpiece
         if wp.material not in MATERIALS:
             raise ValueError(f"plate.material {wp.material!r}: expected one of {sorted(MATERIALS)}")
-        self.model = DrillModel(params or DrillParams(), MATERIALS[wp.material], wp.thickness,
-                                depth_of_surface=self._surface_distance, on_hole=self._record_hole,
-                                now=time.monotonic(), seed=seed)
+        self._params, self._seed = params or DrillParams(), seed
+        self._initial_B_T_E = world.tool.B_T_E
+        self.model = self._new_model()
         self._rng = random.Random(seed + 1)
         self._frozen = False
         self._frozen_answers = False
@@ -57,6 +58,12 @@ class DrillSlave:
         self._running = True
         self._wake_r, self._wake_w = os.pipe()
         self._thread = threading.Thread(target=self._run, name="drill-rtu", daemon=True)
+
+    def _new_model(self) -> DrillModel:
+        wp = self.world.workpiece
+        return DrillModel(self._params, MATERIALS[wp.material], wp.thickness,
+                          depth_of_surface=self._surface_distance, on_hole=self._record_hole,
+                          now=time.monotonic(), seed=self._seed)
 
     # ---- world ------------------------------------------------------------------------------------
     def _surface_distance(self) -> float:
@@ -259,6 +266,21 @@ class DrillSlave:
         def tool_pose() -> list:
             """The flange pose B_T_E the fake uses now (4x4)."""
             return self.world.tool.B_T_E.tolist()
+
+        def reset() -> None:
+            """Back to the state after start: fresh unit, hooks off, tool at its initial pose, counters and
+            ground truth cleared (tests share one fake)."""
+            with self.lock:
+                self.model = self._new_model()
+                self.counters = RtuCounters()
+                self.drilled.clear()
+                self._frozen = self._frozen_answers = self._link_dead = False
+                self._corrupt_next = self._garbage_next = 0
+                self.world.tool.set_flange_pose(self._initial_B_T_E)
+                for fd in (self._slave, self._master):  # nothing of the previous client stays on the line
+                    termios.tcflush(fd, termios.TCIOFLUSH)
+                if self.world.ground_truth is not None:
+                    self.world.ground_truth.write_text("")
 
         def drilled() -> list:
             with self.lock:

@@ -42,7 +42,9 @@ class MandrelNode:
         self.node.add_read_callback(self._on_read)
         self.node.add_write_callback(self._on_write)
         self.network.subscribe(0, self._on_nmt)
-        self.physics = MandrelPhysics(params or MandrelParams(), self._geometry, self._emcy, now=time.monotonic())
+        self._params = params or MandrelParams()
+        self._initial_B_T_E = world.tool.B_T_E
+        self.physics = MandrelPhysics(self._params, self._geometry, self._emcy, now=time.monotonic())
         self.node.tpdo.read(from_od=True)
         self._tpdo = [self.node.tpdo[1], self.node.tpdo[2]]
         self._frozen = False
@@ -236,6 +238,19 @@ class MandrelNode:
         def reboot() -> None:
             """A power glitch: the node resets (boot-up message, PRE-OPERATIONAL, 402 state lost)."""
             self._on_nmt(0, bytes([0x81, self.node.id]), time.time())
+
+        def reset() -> None:
+            """Back to the state after power-on (tests share one fake): fresh physics, hooks off, tool at its
+            initial pose, boot-up and PRE-OPERATIONAL with the EDS heartbeat time."""
+            with self.lock:
+                self.physics = MandrelPhysics(self._params, self._geometry, self._emcy, now=time.monotonic())
+                self._frozen = False
+                self.server.drop = False
+                self._abort_next.clear()
+                self.world.tool.set_flange_pose(self._initial_B_T_E)
+                self.node.data_store.clear()
+                self.node.nmt.send_command(0x81)
+                self.node.nmt.send_command(0x80)
 
         def overcurrent() -> None:
             with self.lock:

@@ -273,20 +273,29 @@ class Servo(Motion):
 
     max_lag: float = 0.0  # largest |q − previous target| seen when a new target arrived (rad)
     lags: list = field(default_factory=list)
-    late: int = 0  # setpoints that arrived more than 1.5 servo times after the previous one
+    repeats: int = 0  # control cycles without a fresh setpoint (the host missed its deadline)
+    fresh_run: int = 0
+    acc_max: np.ndarray = field(default_factory=lambda: np.zeros(6))  # of the setpoint stream, rad/s²
 
     def retarget(self, q: np.ndarray, servo_time: float, lookahead: float, gain: float, q_now=None) -> None:
-        if q_now is not None and self.since_update > 0:
+        """One control cycle of the script's servo thread: ``servoj(servo_target)``.  The register holds the
+        last setpoint, so a cycle without a fresh one repeats it — the arm then holds that target, as a
+        real controller does (statistics count such cycles as ``repeats`` and skip the cycles after them)."""
+        repeat = bool(np.array_equal(q, self.target))
+        if repeat:
+            self.repeats += 1
+            self.fresh_run = 0
+        else:
+            self.fresh_run += 1
+        if q_now is not None and self.since_update > 0 and self.fresh_run >= 3:
             lag = float(np.max(np.abs(q_now - self.target)))
-            if lag > 2e-3:
-                log.debug("servo lag %.4f rad after %.4f s since the previous setpoint", lag, self.since_update)
             self.max_lag = max(self.max_lag, lag)
             self.lags.append(lag)
-            if self.since_update > 1.5 * self.servo_time:
-                self.late += 1
         if self.since_update > 0:
             v_new = (q - self.target) / max(self.since_update, 1e-4)
             self.a_hat = (v_new - self.v_hat) / max(self.since_update, 1e-4) if self.streaming else np.zeros(6)
+            if self.streaming and self.fresh_run >= 3:  # a regular stream: its acceleration is the trajectory's
+                self.acc_max = np.maximum(self.acc_max, np.abs(self.a_hat))
             self.v_hat = v_new
             self.streaming = True
         self.target = q.copy()

@@ -110,6 +110,7 @@ class Controller:
         self.last_cmd = 0
         self.servo_lags: list[float] = []  # servoJ tracking: lag behind the previous setpoint (rad)
         self.servo_late = 0  # setpoints later than 1.5 servo times
+        self.servo_acc_max = np.zeros(6)  # largest acceleration of the setpoint stream per joint
 
     # -- log ----------------------------------------------------------------------------------------------
     def note(self, message: str, level: int = logging.INFO) -> None:
@@ -386,8 +387,9 @@ class Controller:
                 self.servo_lags.append(m.lags[-1])
                 if len(self.servo_lags) > 200000:
                     del self.servo_lags[:100000]
-            self.servo_late += m.late
-            m.late = 0
+            self.servo_late += m.repeats
+            m.repeats = 0
+            self.servo_acc_max = np.maximum(self.servo_acc_max, m.acc_max)
         elif cmd in (15, 16):
             arm.stop(self._d(0), linear=cmd == 15 and isinstance(arm.motion, SpeedL))
             self.busy = _Busy(cmd, arm.motion)
@@ -527,9 +529,9 @@ class Controller:
 
     def servo_stats(self) -> dict[str, float]:
         lags = np.array(self.servo_lags) if self.servo_lags else np.zeros(1)
-        return {"setpoints": len(self.servo_lags), "late_setpoints": self.servo_late,
+        return {"setpoints": len(self.servo_lags), "missed_cycles": self.servo_late,
                 "lag_p50_rad": float(np.percentile(lags, 50)), "lag_p95_rad": float(np.percentile(lags, 95)),
-                "lag_max_rad": float(lags.max())}
+                "lag_max_rad": float(lags.max()), "setpoint_acc_max": self.servo_acc_max.tolist()}
 
     def ground_truth(self) -> dict[str, object]:
         arm = self.arm

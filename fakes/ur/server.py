@@ -536,6 +536,7 @@ class FakeUrServer:
             with self.lock:
                 core.servo_lags.clear()
                 core.servo_late = 0
+                core.servo_acc_max = np.zeros(6)
                 self.tick_stats.update({"late_cycles": 0, "max_lateness_s": 0.0})
             return None
         if op == "force_limit":
