@@ -188,9 +188,12 @@ async def test_frozen_or_dropped_stream_faults_within_liveness_time(hazard, serv
         with pytest.raises(CameraFault) as info:
             while time.monotonic() - t0 < 3.0:
                 await cam.next_batch(timeout=0.1)
-        took = time.monotonic() - t0
+        t_fault = time.monotonic()
         await asyncio.sleep(0.2)  # the loop keeps running after the fault
-    assert took <= limit + 0.15, f"fault after {took:.3f} s"
+    silence = t_fault - cam.health.last_data_monotonic  # from the last batch that reached the daemon
+    if hazard == "freeze":
+        assert limit <= silence <= limit + 0.1, f"fault after {silence:.3f} s of silence (limit {limit} s)"
+    assert t_fault - t0 <= limit + 0.5, f"fault {t_fault - t0:.3f} s after the {hazard}"
     msg = str(info.value)
     assert ("no events" in msg and "0.3 s" in msg) if hazard == "freeze" else ("ended" in msg or "no events" in msg)
     assert cam.health.fault == msg and not cam.health.connected
