@@ -22,7 +22,7 @@ from pathlib import Path
 from fakes.world import WorldError, load_world
 
 ROOT = Path(__file__).resolve().parents[1]
-FOLLOWERS = ("drill", "mandrel")  # fakes that take --ur-host to follow the flange pose
+FOLLOWERS = ("davis", "drill", "mandrel")  # fakes that take --ur-host to follow the flange pose
 OTHERS = ("davis", "drill", "mandrel")
 
 

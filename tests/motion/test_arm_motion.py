@@ -152,12 +152,17 @@ async def test_servo_velocity_mode_and_its_timeout(fake_ur):
     arm = await connected(fake_ur, velocity_target_timeout_s=0.3)
     try:
         qd = np.array([0.2, 0.0, 0.0, 0.0, -0.1, 0.0])
-        t_end = time.monotonic() + 0.8
+        t_end = time.monotonic() + 1.0
+        seen: list[np.ndarray] = []
         while time.monotonic() < t_end:
             await arm.servo_velocity(qd)
             await asyncio.sleep(0.05)
-        assert arm.state.qd[0] == pytest.approx(0.2, abs=0.01)
-        assert arm.state.qd[4] == pytest.approx(-0.1, abs=0.01)
+            if time.monotonic() > t_end - 0.5:  # past the ramp-up
+                seen.append(arm.state.qd.copy())
+        # the median over 0.5 s: a single state can show the catch-up after a missed controller cycle
+        measured = np.median(np.array(seen), axis=0)
+        assert measured[0] == pytest.approx(0.2, abs=0.01)
+        assert measured[4] == pytest.approx(-0.1, abs=0.01)
         # no fresh target: the stream decelerates to rest by itself
         st = await arm.wait_state(lambda s: np.max(np.abs(s.qd)) < 1e-4, 2.0)
         assert np.max(np.abs(st.qd)) < 1e-4
