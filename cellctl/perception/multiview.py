@@ -418,11 +418,7 @@ def localize_workpiece(u: ArrayLike, v: ArrayLike, t: ArrayLike,
     sizes = np.array([c.size for c in clusters])
     min_rays = max(cfg.min_hole_events, int(cfg.min_relative_events * float(np.median(sizes))))
     rays: list[tuple[RimFit, Array, Array, Array, int]] = []
-    for (f, _), inl, idx in zip(det.fits, plane.inliers, clusters):
-        if not inl:
-            rejected.append(RejectedCandidate(f.centre, f"off the plate plane by "
-                                              f"{1e3 * plane.distance(f.centre)[0]:.1f} mm"))
-            continue
+    for (f, _), idx in zip(det.fits, clusters):
         if idx.size < min_rays:
             rejected.append(RejectedCandidate(f.centre, f"{idx.size} rays < {min_rays} "
                                               f"({cfg.min_relative_events} × the median hole's)"))
@@ -445,13 +441,11 @@ def localize_workpiece(u: ArrayLike, v: ArrayLike, t: ArrayLike,
         except DltError:
             dlts.append(np.full(3, np.nan))
     n_free = sum(1 for _, w in free if not w)
-    kept: list[tuple[RimFit, Array, int]] = []
+    kept: list[tuple[RimFit, Array, int, tuple]] = []
     if n_free >= max(3, (len(rays) + 1) // 2):
         for (g, w), r, p_dlt in zip(free, rays, dlts):
-            if w:
-                rejected.append(RejectedCandidate(r[0].centre, f"with all events: {w}"))
-                continue
-            kept.append((g, p_dlt, r[4]))
+            # a failed free fit is retried in the plane of the others below (fit None)
+            kept.append((None if w else g, p_dlt, r[4], r))
     else:
         ok = np.array([np.all(np.isfinite(p)) for p in dlts])
         if np.count_nonzero(ok) < 3:
@@ -468,28 +462,44 @@ def localize_workpiece(u: ArrayLike, v: ArrayLike, t: ArrayLike,
             if w:
                 rejected.append(RejectedCandidate(f.centre, f"with all events, on the DLT plane: {w}"))
                 continue
-            kept.append((g, p_dlt, r[4]))
+            kept.append((g, p_dlt, r[4], r))
     tm["fits"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    if len(kept) < 3:
-        raise LocalizationError(f"{len(kept)} holes on the plate plane after refinement; at least 3 are needed")
-    centres = np.array([k[0].centre for k in kept])
+    fitted = [k for k in kept if k[0] is not None]
+    if len(fitted) < 3:
+        raise LocalizationError(f"{len(fitted)} holes on the plate plane after refinement; at least 3 are "
+                                "needed")
     try:
-        plane = fit_plane_ransac(centres, threshold=cfg.plane_threshold)
+        plane = fit_plane_ransac(np.array([k[0].centre for k in fitted]), threshold=cfg.plane_threshold)
     except PlaneFitError as exc:
         raise LocalizationError(f"hole centres: {exc}") from exc
-    final = [k for k, inl in zip(kept, plane.inliers) if inl]
-    for k, inl in zip(kept, plane.inliers):
-        if not inl:
-            rejected.append(RejectedCandidate(k[0].centre, f"off the plate plane by "
-                                              f"{1e3 * plane.distance(k[0].centre)[0]:.1f} mm"))
+    inliers = iter(plane.inliers)
+    on_it = [bool(next(inliers)) if k[0] is not None else False for k in kept]
+    # off the plane of the others: a hole whose depth its own fit got wrong, or not a hole at all; its
+    # circle fitted in the plane decides
+    n_pl = plane.normal if (plane.centroid - C_mean) @ plane.normal > 0 else -plane.normal
+    final = []
+    for k, inl in zip(kept, on_it):
+        if inl:
+            final.append(k)
+            continue
+        r = k[3]
+        c_prev = r[0].centre if k[0] is None else k[0].centre
+        off = 1e3 * float(plane.distance(c_prev)[0])
+        start = c_prev - float(plane.distance(c_prev)[0]) * plane.normal
+        g, w = _fit_cluster(r[1], r[2], start, n_pl, scale, cfg, cfg.min_hole_events, gate, fix_depth=True)
+        if w:
+            why_free = "its free fit failed" if k[0] is None else f"off the plate plane by {off:.1f} mm"
+            rejected.append(RejectedCandidate(c_prev, f"{why_free}, and in the plane: {w}"))
+            continue
+        final.append((g, k[1], k[2], r))
     centres = np.array([k[0].centre for k in final])
     B_T_W = workpiece_frame(plane, centres, C_mean, x_hint)
     n = B_T_W[:3, 2]
     on_plane = plane.project(centres)
     frames = hole_frames(B_T_W, on_plane)
     holes = []
-    for k, (f, p_dlt, n_all) in enumerate(final):
+    for k, (f, p_dlt, n_all, _) in enumerate(final):
         holes.append(LocalizedHole(
             centre_B=on_plane[k], normal_B=n.copy(), diameter=2 * f.radius, diameter_std=2 * f.radius_std,
             centre_std=f.centre_std, B_T_h=frames[k], dlt_point_B=p_dlt, n_events=n_all,
