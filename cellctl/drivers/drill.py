@@ -15,6 +15,7 @@ from typing import Callable, Protocol, runtime_checkable
 
 from pymodbus import FramerType
 from pymodbus.client import AsyncModbusSerialClient
+from pymodbus.exceptions import ModbusException
 
 from cellctl.config.drill import DrillConfig
 
@@ -147,15 +148,19 @@ class ModbusDrillUnit:
         self._client = AsyncModbusSerialClient(
             c.port, framer=FramerType.RTU, baudrate=c.baudrate, parity=c.parity, stopbits=c.stopbits,
             timeout=c.request_timeout_s, retries=c.retries, reconnect_delay=0, name=self.name)
-        if not await self._client.connect():
-            raise DeviceTimeout(f"{self.name}: cannot open the serial port {c.port!r} (drill.port)")
-        self._link_fault = None
-        await self._write({"current_limit": round(c.current_limit_a * 100), "comm_timeout": c.comm_timeout_ms})
-        back = await self._read_holding(["current_limit", "comm_timeout"])
-        if back != [round(c.current_limit_a * 100), c.comm_timeout_ms]:
-            raise DeviceFault(f"{self.name}: current_limit/comm_timeout read back {back}, wrote "
-                              f"{[round(c.current_limit_a * 100), c.comm_timeout_ms]}")
-        await self._poll_once()
+        try:
+            if not await self._client.connect():
+                raise DeviceTimeout(f"{self.name}: cannot open the serial port {c.port!r} (drill.port)")
+            self._link_fault = None
+            await self._write({"current_limit": round(c.current_limit_a * 100), "comm_timeout": c.comm_timeout_ms})
+            back = await self._read_holding(["current_limit", "comm_timeout"])
+            if back != [round(c.current_limit_a * 100), c.comm_timeout_ms]:
+                raise DeviceFault(f"{self.name}: current_limit/comm_timeout read back {back}, wrote "
+                                  f"{[round(c.current_limit_a * 100), c.comm_timeout_ms]}")
+            await self._poll_once()
+        except BaseException:
+            await self.close(safe=False)  # a failed connect leaves nothing open
+            raise
         self.health.connected = True
         self._tasks = [asyncio.create_task(self._poll_loop(), name=f"{self.name}-poll"),
                        asyncio.create_task(self._watchdog(), name=f"{self.name}-watchdog")]
@@ -248,7 +253,12 @@ class ModbusDrillUnit:
         if self._client is None:
             raise DeviceFault(f"{self.name}: not connected")
         async with self._lock:
-            rr = await fn(*args, device_id=self.cfg.slave_id, **kw)
+            try:
+                rr = await fn(*args, device_id=self.cfg.slave_id, **kw)
+            except ModbusException as e:
+                raise DeviceTimeout(f"{self.name}: no valid answer to {what} on {self.cfg.port} within "
+                                    f"{self.cfg.request_timeout_s * 1e3:.0f} ms × {self.cfg.retries + 1} "
+                                    f"tries ({e})") from None
         if rr.isError():
             self.health.counters["exceptions"] += 1
             code = getattr(rr, "exception_code", None)

@@ -71,54 +71,88 @@ def stop_fake(f: Fake) -> None:
         s.close()
 
 
-@pytest.fixture
-def world_file(tmp_path: Path) -> Path:
-    """One aluminium plate 4 mm thick with two reference holes; the ground truth goes to tmp_path."""
+@pytest.fixture(scope="module")
+def world_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One aluminium plate 4 mm thick with two reference holes; the ground truth goes beside it."""
+    d = tmp_path_factory.mktemp("world")
     w = {"plate": {"B_T_W": {"translation": [0.8, 0.1, 0.3], "rotation": [3.14159265, 0.0, 0.0]},
                    "thickness_m": 0.004, "material": "al2024", "nutplate_offset_m": 0.0085,
                    "holes": [{"x": 0.0, "y": 0.0, "diameter": 0.0048}, {"x": 0.05, "y": 0.02, "diameter": 0.0048}]},
          "tool": {"hole": 0, "offset_m": [0.0, 0.0], "standoff_m": 0.001},
-         "ground_truth": str(tmp_path / "drilled.jsonl")}
-    p = tmp_path / "world.yaml"
+         "ground_truth": str(d / "drilled.jsonl")}
+    p = d / "world.yaml"
     p.write_text(yaml.safe_dump(w))
     return p
 
 
-@pytest.fixture
-def drill_fake(world_file: Path) -> Iterator[Fake]:
-    f = start_fake("fakes.drill", ["--world", str(world_file)])
+def _shared(module: str, args: list[str]) -> Iterator[Fake]:
+    f = start_fake(module, args)
     try:
         yield f
     finally:
         stop_fake(f)
 
 
+def _reset(f: Fake) -> Fake:
+    if f.proc.poll() is not None:
+        raise RuntimeError(f"the shared fake died (exit {f.proc.returncode}): {f.proc.stderr.read()[-2000:]}")
+    f.hooks("reset")
+    return f
+
+
+# One fake of each kind per test module (starting one costs ~1 s on this machine); every test gets it
+# reset to its power-on state.  Tests that kill a fake take their own (own_drill_fake, own_mandrel_fake).
+@pytest.fixture(scope="module")
+def _shared_drill(world_file: Path) -> Iterator[Fake]:
+    yield from _shared("fakes.drill", ["--world", str(world_file)])
+
+
+@pytest.fixture(scope="module")
+def _shared_mandrel(world_file: Path) -> Iterator[Fake]:
+    yield from _shared("fakes.mandrel", ["--world", str(world_file), "--port", "0"])
+
+
 @pytest.fixture
-def mandrel_fake(world_file: Path) -> Iterator[Fake]:
-    f = start_fake("fakes.mandrel", ["--world", str(world_file), "--port", "0"])
-    try:
-        yield f
-    finally:
-        stop_fake(f)
+def drill_fake(_shared_drill: Fake) -> Fake:
+    return _reset(_shared_drill)
+
+
+@pytest.fixture
+def mandrel_fake(_shared_mandrel: Fake) -> Fake:
+    return _reset(_shared_mandrel)
+
+
+@pytest.fixture
+def own_drill_fake(world_file: Path) -> Iterator[Fake]:
+    yield from _shared("fakes.drill", ["--world", str(world_file)])
+
+
+@pytest.fixture
+def own_mandrel_fake(world_file: Path) -> Iterator[Fake]:
+    yield from _shared("fakes.mandrel", ["--world", str(world_file), "--port", "0"])
+
+
+def drill_config(fake: Fake, **kw) -> DrillConfig:
+    # the machine is shared (2 cores, several engineers): supervision not under test gets slack
+    kw = {"link_timeout_s": 0.5, "request_timeout_s": 0.1, **kw}
+    return DrillConfig(port=fake.info["pty"], **kw)
+
+
+def mandrel_config(fake: Fake, **kw) -> MandrelConfig:
+    # the machine is shared: supervision not under test gets slack (tests of it pass their own values)
+    kw = {"pdo_timeout_s": 0.5, "heartbeat_misses": 6, "sdo_timeout_s": 1.0, **kw}
+    return MandrelConfig(interface="socketcand", channel="can0", host=fake.info["host"], port=fake.info["port"],
+                         eds=EDS, **kw)
 
 
 @pytest.fixture
 def drill_cfg(drill_fake: Fake) -> Callable[..., DrillConfig]:
-    def make(**kw) -> DrillConfig:
-        # the machine is shared (2 cores, several engineers): supervision not under test gets slack
-        kw = {"link_timeout_s": 0.5, **kw}
-        return DrillConfig(port=drill_fake.info["pty"], **kw)
-    return make
+    return lambda **kw: drill_config(drill_fake, **kw)
 
 
 @pytest.fixture
 def mandrel_cfg(mandrel_fake: Fake) -> Callable[..., MandrelConfig]:
-    def make(**kw) -> MandrelConfig:
-        # the machine is shared: supervision not under test gets slack (tests of it pass their own values)
-        kw = {"pdo_timeout_s": 0.5, "heartbeat_misses": 6, **kw}
-        return MandrelConfig(interface="socketcand", channel="can0", host=mandrel_fake.info["host"],
-                             port=mandrel_fake.info["port"], eds=EDS, **kw)
-    return make
+    return lambda **kw: mandrel_config(mandrel_fake, **kw)
 
 
 def wait_until(pred: Callable[[], object], timeout: float, what: str, period: float = 0.005) -> object:

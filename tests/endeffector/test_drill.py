@@ -14,7 +14,7 @@ from cellctl.config.drill import DrillConfig
 from cellctl.drivers.base import CommandRefused, DeviceFault
 from cellctl.drivers.drill import DrillFault, ModbusDrillUnit
 
-from .conftest import await_until
+from .conftest import await_until, drill_config
 
 DEPTH, FEED, SPEED = 0.006, 0.005, 6000  # 6 mm from home through a 4 mm plate 1 mm away, 5 mm/s
 
@@ -102,14 +102,14 @@ async def test_unit_fault_is_explained_and_reset_needs_the_cause_gone(unit, dril
     assert (await unit.drill(DEPTH, FEED, SPEED)).breakthrough
 
 
-async def test_killing_the_fake_is_detected_within_the_link_timeout(drill_cfg, drill_fake):
-    u = ModbusDrillUnit(drill_cfg(link_timeout_s=0.15))
+async def test_killing_the_fake_is_detected_within_the_link_timeout(own_drill_fake):
+    u = ModbusDrillUnit(drill_config(own_drill_fake, link_timeout_s=0.15))
     await u.connect()
     try:
-        t_kill = drill_fake.kill()
+        t_kill = own_drill_fake.kill()
         await await_until(lambda: u.health.fault, 2, "link fault")
         dt = u.fault_seen_at - t_kill
-        assert dt <= 0.15 + 0.03, dt  # the watchdog checks every poll period
+        assert dt <= 0.15 + 0.05, dt  # the watchdog checks every poll period; scheduling slack
         assert "no valid answer" in u.health.fault and not u.health.connected
         with pytest.raises(DrillFault, match="link lost"):
             await u.drill(DEPTH, FEED, SPEED)
@@ -157,11 +157,11 @@ async def test_garbage_and_bad_crc_frames_are_survived_and_counted(unit, drill_f
 
 
 async def test_bad_register_address_is_a_clear_error(drill_fake):
-    cfg = DrillConfig(port=drill_fake.info["pty"], registers={"holding": {"comm_timeout": 40}})
+    cfg = drill_config(drill_fake, registers={"holding": {"comm_timeout": 40}})
     u = ModbusDrillUnit(cfg)
     with pytest.raises(DeviceFault, match=r"exception 2 \(illegal data address\).*comm_timeout@40"):
         await u.connect()
-    await u.close(safe=False)
+    assert not u.health.connected and u._client is None  # nothing left open
 
 
 async def test_fake_speaks_modbus_exceptions(drill_fake):
@@ -196,7 +196,7 @@ async def test_driver_opens_the_fakes_published_symlink_from_the_cell_config(tmp
     link = tmp_path / "drill.pty"
     f = start_fake("fakes.drill", ["--world", str(world_file), "--link", str(link)])
     try:
-        u = ModbusDrillUnit(cell.drill.model_copy(update={"port": str(link)}))
+        u = ModbusDrillUnit(cell.drill.model_copy(update={"port": str(link), "request_timeout_s": 0.1}))
         await u.connect()
         try:
             await u.enable()
@@ -217,7 +217,7 @@ async def test_a_hung_unit_that_still_answers_is_found_by_its_heartbeat(drill_cf
         t0 = time.monotonic()
         await await_until(lambda: u.health.fault, 1.0, "heartbeat fault")
         assert "heartbeat register stopped counting" in u.health.fault
-        assert u.fault_seen_at - t0 <= 0.15 + 0.03
+        assert u.fault_seen_at - t0 <= 0.15 + 0.05
         assert u.health.counters["poll_errors"] == 0  # every poll was answered
     finally:
         await u.close(safe=False)

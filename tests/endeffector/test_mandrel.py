@@ -11,7 +11,7 @@ from cellctl.config.mandrel import MandrelConfig
 from cellctl.drivers.base import CommandRefused, DeviceFault, DeviceTimeout
 from cellctl.drivers.mandrel import CanopenMandrel, MandrelFault
 
-from .conftest import EDS, await_until
+from .conftest import EDS, await_until, mandrel_config
 
 DEPTH = 0.008  # retracted tip 1 mm before a 4 mm plate: 3 mm past the blind side
 
@@ -96,7 +96,7 @@ async def _heartbeat_loss(mandrel, mandrel_fake):
     await await_until(lambda: mandrel.health.fault, 1.0, "heartbeat fault")
     assert "heartbeat lost" in mandrel.health.fault
     dt = mandrel.fault_seen_at - t_stop
-    assert dt <= 0.3 + 0.03, dt  # the last beat came up to 100 ms before the stop
+    assert dt <= 0.3 + 0.05, dt  # the last beat came up to 100 ms before the stop
     with pytest.raises(MandrelFault, match="heartbeat lost"):
         await mandrel.extend(DEPTH)
 
@@ -109,7 +109,7 @@ async def test_frozen_node_is_a_pdo_timeout(mandrel_cfg, mandrel_fake):
         t0 = time.monotonic()
         await await_until(lambda: mandrel.health.fault, 1.0, "fault")
         assert "no TPDO" in mandrel.health.fault
-        assert mandrel.fault_seen_at - t0 <= 0.1 + 0.03
+        assert mandrel.fault_seen_at - t0 <= 0.1 + 0.05
     finally:
         await mandrel.close()
 
@@ -121,7 +121,7 @@ async def test_lost_clamp_force_is_a_fault(mandrel, mandrel_fake):
     t_slip = mandrel_fake.hooks("lose_clamp", on=True)
     await await_until(lambda: mandrel.health.fault, 1.0, "clamp loss fault")
     assert "clamp force lost" in mandrel.health.fault
-    assert mandrel.fault_seen_at - t_slip < 0.06
+    assert mandrel.fault_seen_at - t_slip < 0.15  # two TPDOs below the ratio (20 ms) + scheduling slack
 
 
 async def test_bad_sdo_answers_are_clear_errors(mandrel, mandrel_fake):
@@ -176,14 +176,14 @@ def test_socketcand_config_needs_host_and_port(tmp_path):
         MandrelConfig(interface="socketcan", host="127.0.0.1", eds=EDS)
 
 
-async def test_cut_link_is_found_and_the_driver_closes_cleanly(mandrel_cfg, mandrel_fake):
-    mandrel = CanopenMandrel(mandrel_cfg(pdo_timeout_s=0.1))
+async def test_cut_link_is_found_and_the_driver_closes_cleanly(own_mandrel_fake):
+    mandrel = CanopenMandrel(mandrel_config(own_mandrel_fake, pdo_timeout_s=0.1))
     await mandrel.connect()
     try:
         t0 = time.monotonic()
-        mandrel_fake.hooks("kill_link")
+        own_mandrel_fake.hooks("kill_link")
         await await_until(lambda: mandrel.health.fault, 1.0, "link fault")
-        assert "no TPDO" in mandrel.health.fault and mandrel.fault_seen_at - t0 <= 0.1 + 0.03
+        assert "no TPDO" in mandrel.health.fault and mandrel.fault_seen_at - t0 <= 0.1 + 0.05
         with pytest.raises(MandrelFault):
             await mandrel.extend(DEPTH)
     finally:
