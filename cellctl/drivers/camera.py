@@ -134,9 +134,10 @@ def undistortion_lut(model: CameraModel, iterations: int = 25) -> tuple[NDArray[
 
 # --------------------------------------------------------------------------------------------- worker
 
-_MSG_EVENTS, _MSG_STATUS, _MSG_ERROR, _MSG_END = b"E", b"S", b"X", b"F"
+_MSG_EVENTS, _MSG_STATUS, _MSG_ERROR, _MSG_END, _MSG_ALIVE = b"E", b"S", b"X", b"F", b"A"
 _HEADER = struct.Struct("<d7qdd")  # received, 7 counters, clock offset (s), drift (ppm)
-_MAX_MESSAGE_EVENTS = 200_000
+_MAX_MESSAGE_EVENTS = 50_000
+_HEARTBEAT_S = 0.1  # the worker reports "the camera delivered data at t" at least this often
 
 
 @dataclass
@@ -213,14 +214,18 @@ class BatchProcessor:
 def _worker_main(link: dict, conn, stop, options: dict) -> None:  # pragma: no cover - runs in a child
     """Open the dv source, then drain it until ``stop`` is set; ship batches through ``conn``."""
 
+    send_lock = threading.Lock()  # the drain loop (heartbeats) and the sender thread share the pipe
+
     def send(kind: bytes, payload: bytes = b"") -> None:
-        conn.send_bytes(kind + payload)
+        with send_lock:
+            conn.send_bytes(kind + payload)
 
     def status(**kw) -> None:
         send(_MSG_STATUS, json.dumps(kw).encode())
 
     try:
         import datetime
+        import sys
 
         import dv_processing as dv
 
@@ -289,13 +294,23 @@ def _worker_main(link: dict, conn, stop, options: dict) -> None:  # pragma: no c
                 outs = [o for o in (proc.process(arr, recv) for recv, arr in items) if o is not None]
                 body = outs[0].tobytes() if len(outs) == 1 else b"".join(o.tobytes() for o in outs)
                 proc.counters.messages += 1
-                conn.send_bytes(_MSG_EVENTS + proc.header(items[-1][0]) + body)
+                send(_MSG_EVENTS, proc.header(items[-1][0]) + body)
 
         th = threading.Thread(target=sender, daemon=True)
         th.start()
         t_first = None
         host_first = None
+        last_data = time.monotonic()
+        last_beat = 0.0
+        sys.setswitchinterval(0.0005)  # the sender thread must not wait 5 ms for the GIL behind the drain loop
         while not stop.is_set():
+            now = time.monotonic()
+            if now - last_beat >= _HEARTBEAT_S and send_lock.acquire(blocking=False):
+                try:  # the camera's liveness, independent of how far behind the sender is
+                    conn.send_bytes(_MSG_ALIVE + struct.pack("<d", last_data))
+                finally:
+                    send_lock.release()
+                last_beat = now
             batch = reader.getNextEventBatch()
             if batch is None:
                 if kind == "file":
@@ -304,7 +319,7 @@ def _worker_main(link: dict, conn, stop, options: dict) -> None:  # pragma: no c
                     raise ConnectionError("camera: the stream ended (the reader is no longer running)")
                 time.sleep(0.0002)
                 continue
-            recv = time.monotonic()
+            recv = last_data = time.monotonic()
             if writer is not None:
                 writer.writeEvents(batch)
             if filt is not None:
@@ -421,6 +436,7 @@ class DvEventCamera:
         self._queued_events = 0
         self._connected = asyncio.Event()
         self._connecting = asyncio.Event()
+        self._camera_alive_at = 0.0  # last time the worker saw data from dv (heartbeats)
         self.startup_timeout_s = startup_timeout_s
         self._open_error: BaseException | None = None
         self._fault: CameraFault | None = None
@@ -632,6 +648,8 @@ class DvEventCamera:
                             f"{self.health.name}: {self.link.describe()} streams {res[0]}x{res[1]} but the "
                             f"calibration is for {self.width}x{self.height}"))
                     self._loop.call_soon_threadsafe(self._connected.set)
+            elif kind == _MSG_ALIVE:
+                self._camera_alive_at = struct.unpack("<d", payload)[0]
             elif kind == _MSG_END:
                 self._ended = True
                 self._post(_EndOfStream("end of recording"))
@@ -679,6 +697,8 @@ class DvEventCamera:
             if self._fault is not None or self._ended:
                 return
             age = self.health.data_age()
+            if age is not None and self._camera_alive_at:  # data reached the worker, the daemon is behind
+                age = min(age, time.monotonic() - self._camera_alive_at)
             if age is not None and age > limit:
                 self._set_fault(f"{self.health.name}: no events from {self.link.describe()} for {age:.3f} s "
                                 f"(liveness limit {limit:g} s): stream frozen, camera dead or link lost")
