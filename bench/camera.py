@@ -124,13 +124,19 @@ def main() -> None:
     out["load_average_at_start"] = os.getloadavg()
     ingest = []
     for rate, dur in ([(1e6, 3.0), (4e6, 2.0)] if args.quick else [(1e6, 10.0), (4e6, 3.0), (8e6, 3.0)]):
-        ingest.append(asyncio.run(_ingest(rate, dur)))
+        try:
+            ingest.append(asyncio.run(_ingest(rate, dur)))
+        except Exception as exc:  # an overloaded run that faulted is a result too: report it
+            ingest.append({"offered_Mev_s": rate / 1e6, "failed": f"{type(exc).__name__}: {exc}"})
     out["ingest"] = ingest
     print("\n== driver ingest: fake server (own process) → dv NetworkReader (worker) → asyncio consumer")
     print("latency: from the fake camera sending a packet to next_batch() returning its events")
     print(f"{'offered M/s':>11s} {'recv M/s':>9s} {'recv/sent':>10s} {'drops':>7s} {'srv lag ms':>10s} "
           f"{'lat p50 ms':>10s} {'lat p99 ms':>10s}")
     for r in ingest:
+        if "failed" in r:
+            print(f"{r['offered_Mev_s']:11.1f}  FAILED: {r['failed']}")
+            continue
         print(f"{r['offered_Mev_s']:11.1f} {r['received_Mev_s']:9.2f} {r['received'] / max(r['sent'], 1):10.4f} "
               f"{r['dropped_worker'] + r['dropped_queue']:7d} {r['server_max_lag_ms']:10.1f} "
               f"{r['latency_ms_p50']:10.2f} {r['latency_ms_p99']:10.2f}")
