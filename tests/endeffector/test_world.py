@@ -80,3 +80,17 @@ def test_drill_fake_follows_the_true_flange_pose_of_the_fake_arm(world_file):
             ur.kill()
             ur.wait()
         ur.stdout.close()
+
+
+def test_the_shared_world_file_reads_the_same_in_the_end_effector_fakes():
+    """config/sim/cell.yaml (fakes/world.py, `python -m fakes`) gives the end-effector fakes the same plate."""
+    from fakes.world import load_world as load_shared
+    path = ROOT / "config" / "sim" / "cell.yaml"
+    shared, ours = load_shared(path), load_world(path)
+    wp = ours.workpiece
+    assert np.allclose(wp.B_T_W, shared.B_T_W())
+    assert wp.thickness == shared.plate.thickness_m and wp.material == shared.plate.material
+    assert [(h.x, h.y, h.diameter) for h in wp.holes] == [(h.x, h.y, h.diameter) for h in shared.plate.holes]
+    assert wp.nutplate_offset == shared.plate.nutplate_offset_m
+    he = shared.model_extra["hand_eye"]
+    assert np.allclose(ours.tool.E_T_D[:3, 3], he["E_T_D"]["translation"])
