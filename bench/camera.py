@@ -89,7 +89,11 @@ async def _ingest(rate: float, duration: float) -> dict:
         seen = []  # (newest timestamp of the batch, host time it became available)
         t_end = time.monotonic() + duration + 5
         first = None
-        while n < int(rate * duration) and time.monotonic() < t_end:
+        total = int(rate * duration)
+        while time.monotonic() < t_end:
+            c = cam.counters
+            if n + c.dropped_worker_overflow + c.dropped_queue_overflow >= total:
+                break  # everything the server sends was received or counted as dropped
             b = await cam.next_batch(timeout=0.5)
             if b is None:
                 continue
