@@ -98,6 +98,7 @@ async def test_hole_appears_where_the_projection_puts_it(where, tmp_path, server
     near = np.abs(np.hypot(du - ref[0], dv - ref[1]) - ref[2]) < 2.5
     assert near.sum() > 300
     cu, cv, r = _kasa_circle(du[near].astype(float), dv[near].astype(float))
+    print(f"{where}: circle centre error ({cu - ref[0]:+.3f}, {cv - ref[1]:+.3f}) px, radius {r - ref[2]:+.3f} px")
     assert abs(cu - ref[0]) <= 0.5 and abs(cv - ref[1]) <= 0.5, (cu, cv, ref)
     assert abs(r - ref[2]) <= 0.7
     # the raw pixels are distorted: without the LUT the off-axis hole would be off by more than 0.5 px
@@ -146,6 +147,7 @@ async def test_pose_at_event_time_matches_ground_truth_at_200_mm_s(servers, came
     est = hist.poses_at(e["t_host"][settled])
     true = rec.pose_at(e["timestamp"][settled])
     err = np.linalg.norm(est[:, :3, 3] - true[:, :3, 3], axis=1)
+    print(f"pose at event time vs ground truth: median {np.median(err) * 1e3:.4f} mm, max {err.max() * 1e3:.4f} mm")
     assert err.max() <= 1e-4, f"pose error at event time: max {err.max() * 1e3:.3f} mm"
 
 
