@@ -98,6 +98,22 @@ async def stall_to_fault(pty: str, hooks, n: int) -> tuple[dict, dict]:
     return stats(stall), stats(unit_fault)
 
 
+async def poll_cadence(pty: str, seconds: float) -> dict:
+    """Intervals between the driver's successive polls (10 ms nominal): the bound on seeing anything."""
+    u = ModbusDrillUnit(DrillConfig(port=pty, link_timeout_s=1.0))
+    await u.connect()
+    ts, last = [], None
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        st = u.status()
+        if st is not last:
+            ts.append(st.host_time)
+            last = st
+        await asyncio.sleep(0.001)
+    await u.close()
+    return stats(list(np.diff(ts)))
+
+
 async def canopen_latency(info: dict, hooks, seconds: float, n_sdo: int, n_emcy: int) -> dict:
     cfg = MandrelConfig(interface="socketcand", host=info["host"], port=info["port"], eds=EDS,
                         pdo_timeout_s=0.5, heartbeat_misses=6)
@@ -155,6 +171,7 @@ async def main() -> None:
     try:
         raw, pm = await modbus_rtt(d.info["pty"], n_rtt)
         out["modbus_rtt_raw_pyserial"], out["modbus_rtt_pymodbus"] = raw, pm
+        out["drill_poll_interval"] = await poll_cadence(d.info["pty"], pdo_s)
         s, uf = await stall_to_fault(d.info["pty"], d.hooks, n_stall)
         out["stall_to_driver_fault"], out["unit_fault_to_driver"] = s, uf
     finally:
@@ -164,12 +181,14 @@ async def main() -> None:
         out.update(await canopen_latency(mf.info, mf.hooks, pdo_s, n_sdo, n_emcy))
     finally:
         stop_fake(mf)
-    print("End-effector links (this machine, shared; medians and p99)")
+    import os
+    print(f"End-effector links (this machine, shared; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     print("Modbus RTU over a pty, read 7 input registers (request + answer):")
     print(row("raw pyserial frame (baseline)", out["modbus_rtt_raw_pyserial"]))
     print(row("pymodbus AsyncModbusSerialClient", out["modbus_rtt_pymodbus"]))
     print(f"  ratio pymodbus / raw (p50): {out['modbus_rtt_pymodbus']['p50'] / out['modbus_rtt_raw_pyserial']['p50']:.2f}")
     print("Drill supervision (10 ms poll):")
+    print(row("interval between polls (nominal 10 ms)", out["drill_poll_interval"]))
     print(row("stall (seized spindle) → driver fault", out["stall_to_driver_fault"]))
     print(row("unit fault (e-stop input) → driver status", out["unit_fault_to_driver"]))
     print("CANopen over socketcand on loopback:")

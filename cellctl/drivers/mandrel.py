@@ -164,12 +164,12 @@ class CanopenMandrel:
                                 f"{c.connect_timeout_s:.1f} s (mandrel.connect_timeout_s)") from None
         try:
             await self._wait_heartbeat(c.connect_timeout_s)
-            self._node.nmt.state = "PRE-OPERATIONAL"
+            await asyncio.to_thread(setattr, self._node.nmt, "state", "PRE-OPERATIONAL")  # a bus send
             await self._sdo_write(0x1017, round(c.heartbeat_period_s * 1000))
             await self._sdo_write(0x6081, round(c.profile_velocity_m_s * 1e6))
             await self._sdo_write(0x6083, round(c.profile_acceleration_m_s2 * 1e6))
             await self._sdo_write(0x2006, round(c.clamp_timeout_s * 1000))
-            self._node.nmt.state = "OPERATIONAL"
+            await asyncio.to_thread(setattr, self._node.nmt, "state", "OPERATIONAL")
             await self._wait(lambda s: True, c.connect_timeout_s, "first TPDO", faults=False)
             self.health.connected = True
             self._watchdog_task = asyncio.create_task(self._watchdog(), name=f"{self.name}-watchdog")
