@@ -85,6 +85,50 @@ _lowpass_serial = nb.njit(cache=True, fastmath=True, error_model="numpy")(_lowpa
 _lowpass_parallel = nb.njit(cache=True, fastmath=True, error_model="numpy", parallel=True)(_lowpass_py)
 
 
+def _full_pass_py(pix, L0, L1, dt, max_dlog, n_levels, lp, ref, c_on, c_off, leak, tau_k, tau_max, b_out, fire,
+                  level):
+    """One pass over the simulated pixels of a step (positions k, pixel ``pix[k]``):
+
+    pixels whose log intensity moved by more than ``max_dlog`` get a refinement level (2**level
+    sub-steps, capped at ``n_levels``) and are left alone; the others go through the photoreceptor
+    low-pass and leak, are finished when they do not cross ``ref ± C``, or flagged to ``fire``.
+    """
+    for k in nb.prange(pix.shape[0]):
+        la = L0[k]
+        lb = L1[k]
+        d = abs(lb - la) / max_dlog
+        if d > 1.0:
+            lev = 1
+            m = 2.0
+            while m < d and lev < n_levels:
+                m *= 2.0
+                lev += 1
+            level[k] = lev
+            fire[k] = 0
+            continue
+        level[k] = 0
+        i = pix[k]
+        a = lp[i]
+        tau = tau_k * np.exp(-0.5 * (la + lb))
+        if tau > tau_max:
+            tau = tau_max
+        x = dt / tau
+        e = np.exp(-x) if x < 30.0 else 0.0
+        b = lb - (lb - la) / x * (1.0 - e) + (a - la) * e
+        r = ref[i] - leak[i] * c_on[i] * dt
+        b_out[k] = b
+        if b - r >= c_on[i] or r - b >= c_off[i]:
+            fire[k] = 1
+        else:
+            fire[k] = 0
+            lp[i] = b
+            ref[i] = r
+
+
+_full_pass_serial = nb.njit(cache=True, fastmath=True, error_model="numpy")(_full_pass_py)
+_full_pass_parallel = nb.njit(cache=True, fastmath=True, error_model="numpy", parallel=True)(_full_pass_py)
+
+
 @nb.njit(cache=True, fastmath=True, error_model="numpy")
 def _events_step(idx, ks, b_new, t0, dt, lp, ref, t_last, c_on, c_off, leak, refr, out_t, out_i, out_p, n, start):
     """Serial pass over firing pixels ``idx[ks[start:]]``; returns (n events written, next position)."""
@@ -226,6 +270,7 @@ class EventSensor:
     def __init__(self, n_pixels: int, params: SensorParams, rng: np.random.Generator, threads: int = 1) -> None:
         self.params = params
         self._lowpass = _lowpass_parallel if threads > 1 else _lowpass_serial
+        self._full_pass = _full_pass_parallel if threads > 1 else _full_pass_serial
         self.n = n_pixels
         self.rng = rng
         C = params.contrast_threshold
@@ -281,6 +326,39 @@ class EventSensor:
         self._lowpass(idx, L0, L1, dt, self.lp, self.ref, self.c_on, self.c_off, self.leak,
                       p.tau_1klux_s * 1000.0, p.tau_max_s, b, fire)
         ks = np.flatnonzero(fire)
+        parts_t, parts_i, parts_p = [], [], []
+        start = 0
+        while True:
+            n, nxt = _events_step(idx, ks, b, t0, dt, self.lp, self.ref, self.t_last, self.c_on, self.c_off,
+                                  self.leak, p.refractory_s, self._t, self._i, self._p, 0, start)
+            parts_t.append(self._t[:n].copy())
+            parts_i.append(self._i[:n].copy())
+            parts_p.append(self._p[:n].copy())
+            if nxt >= ks.shape[0]:
+                break
+            if nxt == start and n == 0:
+                self._grow()
+            start = nxt
+        if len(parts_t) == 1:
+            return parts_t[0], parts_i[0], parts_p[0]
+        return np.concatenate(parts_t), np.concatenate(parts_i), np.concatenate(parts_p)
+
+    def full_step(self, pix: NDArray[np.int64], L0: NDArray[np.float64], L1: NDArray[np.float64], t0: float,
+                  dt: float, max_dlog: float, n_levels: int, level: NDArray[np.int8]
+                  ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int8]]:
+        """Events of the pixels that need no refinement; ``level`` (out) marks the others (by position)."""
+        p = self.params
+        m = pix.shape[0]
+        if self._b.shape[0] < m:
+            self._b = np.empty(m)
+            self._fire = np.empty(m, dtype=np.uint8)
+        b, fire = self._b[:m], self._fire[:m]
+        self._full_pass(pix, L0, L1, dt, max_dlog, n_levels, self.lp, self.ref, self.c_on, self.c_off, self.leak,
+                        p.tau_1klux_s * 1000.0, p.tau_max_s, b, fire, level)
+        return self._fire_events(pix, np.flatnonzero(fire), b, t0, dt)
+
+    def _fire_events(self, idx, ks, b, t0, dt):
+        p = self.params
         parts_t, parts_i, parts_p = [], [], []
         start = 0
         while True:

@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -44,34 +43,6 @@ class StepConfig:
     # Simulate only the pixels u0 <= x < u1, v0 <= y < v1 (e.g. a tracking window): much faster; no
     # event (signal or noise) outside it.  None: the whole sensor.
     roi: tuple[int, int, int, int] | None = None
-
-
-@nb.njit(cache=True)
-def _classify(L0, L1, max_dlog, n_levels, order, offsets):
-    """Counting sort of pixels by refinement level: 0 = none, lev = 2**lev sub-steps (capped)."""
-    n = L0.shape[0]
-    lev = np.empty(n, dtype=np.int8)
-    counts = np.zeros(n_levels + 1, dtype=np.int64)
-    for i in range(n):
-        d = abs(L1[i] - L0[i]) / max_dlog
-        if d <= 1.0:
-            k = 0
-        else:
-            k = 1
-            m = 2.0
-            while m < d and k < n_levels:
-                m *= 2.0
-                k += 1
-        lev[i] = k
-        counts[k] += 1
-    offsets[0] = 0
-    for k in range(n_levels + 1):
-        offsets[k + 1] = offsets[k] + counts[k]
-    pos = offsets[:-1].copy()
-    for i in range(n):
-        k = lev[i]
-        order[pos[k]] = i
-        pos[k] += 1
 
 
 def empty_events(n: int = 0) -> NDArray:
@@ -124,8 +95,7 @@ class EventSimulator:
         self.step_poses: list[NDArray[np.float64]] = [self.pose]
         self.n_render_steps = 0
         self.n_pixel_renders = 0
-        self._order = np.empty(self.pix.size, dtype=np.int64)
-        self._offsets = np.zeros(int(np.log2(_SUB)) + 2, dtype=np.int64)
+        self._level = np.zeros(self.pix.size, dtype=np.int8)
 
     def _poses(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
         P = np.asarray(self.trajectory(np.asarray(t, dtype=float)), dtype=float)
@@ -167,20 +137,15 @@ class EventSimulator:
         self.n_pixel_renders += pix.size
         max_dlog = self.steps.max_dlog_fraction * self.params.contrast_threshold
         n_levels = int(np.log2(_SUB))
-        _classify(self.L, L1, max_dlog, n_levels, self._order, self._offsets)
-        order, off = self._order, self._offsets  # positions in pix, grouped by refinement level
-        parts = []
-        if off[1] == pix.size:
-            parts.append(sens.step(pix, self.L, L1, t0, dt))
-        else:
-            rest = order[off[0]:off[1]]
-            parts.append(sens.step(pix[rest], self.L[rest], L1[rest], t0, dt))
-            for lev in range(1, n_levels + 1):
-                pos = order[off[lev]:off[lev + 1]]
-                if pos.size == 0:
-                    continue
+        level = self._level
+        parts = [sens.full_step(pix, self.L, L1, t0, dt, max_dlog, n_levels, level)]
+        refine = np.flatnonzero(level)
+        if refine.size:
+            levels = level[refine]
+            for lev in np.unique(levels):
+                pos = refine[levels == lev]
                 idx = pix[pos]
-                n = 2 ** lev
+                n = 2 ** int(lev)
                 samples = np.empty((n + 1, idx.size))
                 samples[0] = self.L[pos]
                 samples[n] = L1[pos]
