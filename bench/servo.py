@@ -2,8 +2,9 @@
 
 For 125 Hz (UR10, CB3) and 500 Hz (UR10e): the arm follows a servo_velocity stream (a sinusoidal joint
 velocity target refreshed every 20 ms from the event loop, as IBVS does) for DURATION seconds in three
-conditions — idle; a CPU-heavy numpy load in another thread of the daemon's process; the same load in
-another process.  Reported: the worker's servo-loop period (p50, p99, max) and its deadline misses
+conditions — idle; a CPU-heavy numpy load (one core of element-wise ufuncs) in another thread of the
+daemon's process; the same load in another process.  Link faults (driver watchdog, 0.5 s here) are
+counted and the run continues after the reconnect.  Reported: the worker's servo-loop period (p50, p99, max) and its deadline misses
 (worker cycles longer than 1.5 periods), the controller cycles without a fresh setpoint as the fake
 counts them, its tracking lag over regular stretches of the stream, the asyncio loop lag (5 ms sleeps) in the daemon's process, and the
 CPU use of the fake controller and of the arm worker.  Ratios are against the idle run of the same rate.
@@ -29,6 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from cellctl.drivers.arm import ArmFault  # noqa: E402
 from cellctl.drivers.ur_arm import UrArm  # noqa: E402
 from tests.motion.conftest import robot_config, start_fake, stop_fake  # noqa: E402
 
@@ -42,9 +44,10 @@ def _cpu_seconds(pid: int) -> float:
 
 
 def _numpy_load(stop) -> None:
-    a = np.random.default_rng(0).standard_normal((400, 400))
+    """One core of numpy work (element-wise ufuncs on 1 M doubles: single-threaded, GIL released)."""
+    a = np.random.default_rng(0).standard_normal(1_000_000)
     while not stop.is_set():
-        a = np.tanh(a @ a.T / 400.0)
+        a = np.tanh(np.sin(a) * 1.5 + np.cos(a))
 
 
 def _process_load(stop) -> None:
@@ -75,14 +78,25 @@ async def run_condition(profile: str, load: str, duration: float, logs: Path) ->
         lags: list[float] = []
         t0 = time.monotonic()
         amp = np.array([0.3, 0.2, 0.25, 0.3, 0.3, 0.3])
+        faults = 0
         while (now := time.monotonic()) - t0 < duration:
             phase = 2 * np.pi * 0.25 * (now - t0)
-            await arm.servo_velocity(amp * np.sin(phase + np.arange(6)))
+            try:
+                await arm.servo_velocity(amp * np.sin(phase + np.arange(6)))
+            except ArmFault as exc:  # a starved link: counted, then wait for the reconnect
+                faults += 1
+                print(f"    {profile} {load}: {exc}", flush=True)
+                while not arm.health.connected and time.monotonic() - t0 < duration + 30:
+                    await asyncio.sleep(0.1)
+                continue
             t = time.monotonic()
             await asyncio.sleep(0.005)
             lags.append(time.monotonic() - t - 0.005)
             await asyncio.sleep(0.015)
-        cpu1 = (_cpu_seconds(fake.proc.pid), _cpu_seconds(worker_pid), time.monotonic())
+        if arm._proc is not None and arm._proc.pid == worker_pid:
+            cpu1 = (_cpu_seconds(fake.proc.pid), _cpu_seconds(worker_pid), time.monotonic())
+        else:  # the worker was replaced after a fault: its CPU time is not comparable
+            cpu1 = (_cpu_seconds(fake.proc.pid), float("nan"), time.monotonic())
         truth = fake.hooks.state()
         periods = np.array(arm.servo_periods[1:])
         await arm.stop(2.0)
@@ -99,6 +113,7 @@ async def run_condition(profile: str, load: str, duration: float, logs: Path) ->
     servo = truth["servo"]
     return {
         "profile": profile, "rate_hz": round(1 / nominal), "load": load, "duration_s": round(wall, 1),
+        "watchdog_faults": faults,
         "cycles": int(periods.size),
         "period_p50_ms": float(np.percentile(periods, 50) * 1e3), "period_p99_ms": float(np.percentile(periods, 99) * 1e3),
         "period_max_ms": float(periods.max() * 1e3),
@@ -131,7 +146,7 @@ def main() -> int:
     base = {r["profile"]: r for r in rows if r["load"] == "idle"}
     hdr = (f"{'rate':>5} {'load':>8} {'cycles':>7} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'misses':>7} "
            f"{'miss %':>7} {'p99/idle':>8} {'missed':>7} {'lag p50':>8} {'lag p95':>8} {'lag max':>8} "
-           f"{'loop p99':>8} {'loop max':>8} {'fake cpu':>8} {'wkr cpu':>8}")
+           f"{'loop p99':>8} {'loop max':>8} {'fake cpu':>8} {'wkr cpu':>8} {'faults':>6}")
     print(f"\nservo loop over {duration:.0f} s per condition (lag in mrad, loop lag in ms, CPU in % of one core)")
     print(hdr)
     for r in rows:
@@ -140,7 +155,7 @@ def main() -> int:
               f"{r['period_max_ms']:>7.1f} {r['deadline_misses']:>7} {100 * r['miss_rate']:>7.2f} {ratio:>8.2f} "
               f"{r['fake_missed_cycles']:>7} {r['lag_p50_mrad']:>8.3f} {r['lag_p95_mrad']:>8.3f} "
               f"{r['lag_max_mrad']:>8.2f} {r['loop_lag_p99_ms']:>8.2f} {r['loop_lag_max_ms']:>8.1f} "
-              f"{r['fake_cpu_pct']:>8.1f} {r['worker_cpu_pct']:>8.1f}")
+              f"{r['fake_cpu_pct']:>8.1f} {r['worker_cpu_pct']:>8.1f} {r['watchdog_faults']:>6}")
     out = OUT / "servo.json"
     out.write_text(json.dumps({"duration_s": duration, "rows": rows}, indent=2))
     print(f"\nwritten {out}")
