@@ -39,8 +39,16 @@ def configure_logging(level: str = "info", fmt: Format = "auto", stream: TextIO 
         logger_factory=structlog.PrintLoggerFactory(file=out),
         cache_logger_on_first_use=False,
     )
-    # libraries that log through stdlib logging go to stderr at warning level and above
-    logging.basicConfig(level=max(lvl, logging.WARNING), stream=sys.stderr, force=True)
+    # libraries that log through stdlib logging (pymodbus, canopen, can) go through the same renderer, so the
+    # journal gets one format; their chatter below warning level is dropped
+    handler = logging.StreamHandler(out)
+    handler.setFormatter(structlog.stdlib.ProcessorFormatter(
+        foreign_pre_chain=[structlog.stdlib.add_logger_name] + shared,
+        processors=[structlog.stdlib.ProcessorFormatter.remove_processors_meta, renderer],
+    ))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(max(lvl, logging.WARNING))
 
 
 def get_logger(name: str | None = None, **initial: Any) -> Any:

@@ -32,3 +32,17 @@ def test_console_format_is_human_readable() -> None:
     out = buf.getvalue()
     assert "drill stalled" in out and "current_a=14.2" in out
     assert not out.lstrip().startswith("{")
+
+
+def test_library_logs_through_stdlib_become_json_lines_too() -> None:
+    import logging
+
+    buf = io.StringIO()
+    configure_logging("info", "json", stream=buf)
+    logging.getLogger("pymodbus.logging").warning("No response received after %d retries", 3)
+    logging.getLogger("canopen.sdo").info("below warning: dropped")
+    lines = [ln for ln in buf.getvalue().splitlines() if ln]
+    assert len(lines) == 1
+    rec = json.loads(lines[0])
+    assert rec["event"] == "No response received after 3 retries"
+    assert rec["logger"] == "pymodbus.logging" and rec["level"] == "warning"
