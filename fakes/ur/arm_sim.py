@@ -276,6 +276,7 @@ class Servo(Motion):
     repeats: int = 0  # control cycles without a fresh setpoint (the host missed its deadline)
     fresh_run: int = 0
     acc_max: np.ndarray = field(default_factory=lambda: np.zeros(6))  # of the setpoint stream, rad/s²
+    acc_samples: list = field(default_factory=list)
 
     def retarget(self, q: np.ndarray, servo_time: float, lookahead: float, gain: float, q_now=None) -> None:
         """One control cycle of the script's servo thread: ``servoj(servo_target)``.  The register holds the
@@ -296,6 +297,7 @@ class Servo(Motion):
             self.a_hat = (v_new - self.v_hat) / max(self.since_update, 1e-4) if self.streaming else np.zeros(6)
             if self.streaming and self.fresh_run >= 3:  # a regular stream: its acceleration is the trajectory's
                 self.acc_max = np.maximum(self.acc_max, np.abs(self.a_hat))
+                self.acc_samples.append(np.abs(self.a_hat))
             self.v_hat = v_new
             self.streaming = True
         self.target = q.copy()

@@ -111,6 +111,7 @@ class Controller:
         self.servo_lags: list[float] = []  # servoJ tracking: lag behind the previous setpoint (rad)
         self.servo_late = 0  # setpoints later than 1.5 servo times
         self.servo_acc_max = np.zeros(6)  # largest acceleration of the setpoint stream per joint
+        self.servo_acc_ratios: list[float] = []  # per setpoint: max over joints of |acceleration| / limit
 
     # -- log ----------------------------------------------------------------------------------------------
     def note(self, message: str, level: int = logging.INFO) -> None:
@@ -381,6 +382,8 @@ class Controller:
             if not isinstance(arm.motion, Servo):
                 arm.start(Servo(target=arm.q.copy()))
             m = arm.motion
+            if m.streaming and m.since_update + 1e-9 < m.servo_time - 0.5 * self.dt:
+                return  # the script's servo thread is still inside servoj(q, t): t spans several cycles
             n = len(m.lags)
             m.retarget(q, self._d(8), self._d(9), self._d(10), arm.q)
             if len(m.lags) > n:
@@ -390,6 +393,10 @@ class Controller:
             self.servo_late += m.repeats
             m.repeats = 0
             self.servo_acc_max = np.maximum(self.servo_acc_max, m.acc_max)
+            if m.acc_samples:
+                amax = np.array(self.profile.limits.acceleration)
+                self.servo_acc_ratios.extend(float(np.max(a / amax)) for a in m.acc_samples)
+                m.acc_samples.clear()
         elif cmd in (15, 16):
             arm.stop(self._d(0), linear=cmd == 15 and isinstance(arm.motion, SpeedL))
             self.busy = _Busy(cmd, arm.motion)
@@ -531,7 +538,9 @@ class Controller:
         lags = np.array(self.servo_lags) if self.servo_lags else np.zeros(1)
         return {"setpoints": len(self.servo_lags), "missed_cycles": self.servo_late,
                 "lag_p50_rad": float(np.percentile(lags, 50)), "lag_p95_rad": float(np.percentile(lags, 95)),
-                "lag_max_rad": float(lags.max()), "setpoint_acc_max": self.servo_acc_max.tolist()}
+                "lag_max_rad": float(lags.max()), "setpoint_acc_max": self.servo_acc_max.tolist(),
+                "setpoint_acc_ratio_p99": float(np.percentile(self.servo_acc_ratios, 99)) if self.servo_acc_ratios else 0.0,
+                "setpoint_acc_ratio_max": max(self.servo_acc_ratios, default=0.0)}
 
     def ground_truth(self) -> dict[str, object]:
         arm = self.arm

@@ -537,6 +537,7 @@ class FakeUrServer:
                 core.servo_lags.clear()
                 core.servo_late = 0
                 core.servo_acc_max = np.zeros(6)
+                core.servo_acc_ratios.clear()
                 self.tick_stats.update({"late_cycles": 0, "max_lateness_s": 0.0})
             return None
         if op == "force_limit":

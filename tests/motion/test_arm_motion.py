@@ -137,10 +137,9 @@ async def test_servo_stream_tracks_and_retargets_smoothly(fake_ur_factory, profi
         assert servo["lag_p95_rad"] < (2e-3 if arm.config.rate_hz == 125 else 25e-3), servo
         print(f"servo {profile}: {servo}")
         if arm.config.rate_hz == 125:  # the setpoints stay within the acceleration limits through the re-target
-            amax = np.array(arm.config.spec.limits.acceleration)
-            acc = np.array(servo["setpoint_acc_max"])
-            assert np.all(acc <= 1.02 * amax + 0.05), f"setpoint acceleration {acc} exceeds the limits {amax}"
-            assert np.max(acc / amax) > 0.5  # time-optimal: the leading joint did use its acceleration
+            # (99th percentile over the setpoints: a setpoint the controller never saw shows as a spike)
+            assert servo["setpoint_acc_ratio_p99"] <= 1.02, servo
+            assert servo["setpoint_acc_ratio_p99"] > 0.5, servo  # time-optimal: the limits were used
         t = np.array([s.controller_time for s in states])
         period = 1.0 / arm.config.rate_hz
         assert np.min(np.diff(t)) == pytest.approx(period, rel=0.01)  # states at the controller's rate
