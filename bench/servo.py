@@ -54,9 +54,9 @@ def _process_load(stop) -> None:
     _numpy_load(stop)
 
 
-async def run_condition(profile: str, load: str, duration: float, logs: Path) -> dict:
+async def run_condition(profile: str, load: str, duration: float, logs: Path, nice: int = 0) -> dict:
     fake = start_fake(logs, profile)
-    arm = UrArm(robot_config(fake, state_timeout_s=0.5, velocity_target_timeout_s=0.25))
+    arm = UrArm(robot_config(fake, state_timeout_s=0.5, velocity_target_timeout_s=0.25, worker_nice=nice))
     stop_thread = threading.Event()
     ctx = mp.get_context("spawn")
     stop_proc = ctx.Event()
@@ -132,22 +132,25 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="8 s per condition instead of 60 s")
     ap.add_argument("--duration", type=float, default=None)
+    ap.add_argument("--worker-nice", type=int, default=0, help="niceness of the arm worker (< 0 needs privileges)")
+    ap.add_argument("--profiles", nargs="*", default=["ur10", "ur10e"])
+    ap.add_argument("--loads", nargs="*", default=["idle", "thread", "process"])
     args = ap.parse_args()
     duration = args.duration or (8.0 if args.quick else 60.0)
     OUT.mkdir(parents=True, exist_ok=True)
     logs = OUT / "servo-logs"
     logs.mkdir(exist_ok=True)
     rows = []
-    for profile in ("ur10", "ur10e"):
-        for load in ("idle", "thread", "process"):
-            row = asyncio.run(run_condition(profile, load, duration, logs))
+    for profile in args.profiles:
+        for load in args.loads:
+            row = asyncio.run(run_condition(profile, load, duration, logs, args.worker_nice))
             rows.append(row)
             print(f"  {profile} {load}: done", flush=True)
-    base = {r["profile"]: r for r in rows if r["load"] == "idle"}
+    base = {r["profile"]: r for r in rows if r["load"] == "idle"} or {r["profile"]: r for r in rows}
     hdr = (f"{'rate':>5} {'load':>8} {'cycles':>7} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'misses':>7} "
            f"{'miss %':>7} {'p99/idle':>8} {'missed':>7} {'lag p50':>8} {'lag p95':>8} {'lag max':>8} "
            f"{'loop p99':>8} {'loop max':>8} {'fake cpu':>8} {'wkr cpu':>8} {'faults':>6}")
-    print(f"\nservo loop over {duration:.0f} s per condition (lag in mrad, loop lag in ms, CPU in % of one core)")
+    print(f"\nworker niceness {args.worker_nice}; servo loop over {duration:.0f} s per condition (lag in mrad, loop lag in ms, CPU in % of one core)")
     print(hdr)
     for r in rows:
         ratio = r["period_p99_ms"] / base[r["profile"]]["period_p99_ms"]
@@ -156,7 +159,7 @@ def main() -> int:
               f"{r['fake_missed_cycles']:>7} {r['lag_p50_mrad']:>8.3f} {r['lag_p95_mrad']:>8.3f} "
               f"{r['lag_max_mrad']:>8.2f} {r['loop_lag_p99_ms']:>8.2f} {r['loop_lag_max_ms']:>8.1f} "
               f"{r['fake_cpu_pct']:>8.1f} {r['worker_cpu_pct']:>8.1f} {r['watchdog_faults']:>6}")
-    out = OUT / "servo.json"
+    out = OUT / ("servo.json" if args.worker_nice == 0 else f"servo-nice{args.worker_nice}.json")
     out.write_text(json.dumps({"duration_s": duration, "rows": rows}, indent=2))
     print(f"\nwritten {out}")
     return 0
