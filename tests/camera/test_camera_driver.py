@@ -269,8 +269,10 @@ async def test_flood_12M_events_per_s_accounted_and_loop_keeps_running(server_pr
     st = srv.stats
     assert st.flood_events == 6_000_000, st
     assert cam.fault is None
-    # the last packets may be in flight when the stats were read: allow 0.1 s of the 20 k/s background
-    assert 0 <= st.events_sent - (c.events + c.dropped_worker_overflow + c.dropped_queue_overflow) <= 2_000, (st, c)
+    # the background stream (20 k/s) goes on while the two processes' counters are read one after the other,
+    # either side may be ahead by what 0.1 s of background sends; the exact balance is checked after a stream
+    # that ends (test_every_event_arrives_at_1M_events_per_s_for_10_s)
+    assert abs(st.events_sent - (c.events + c.dropped_worker_overflow + c.dropped_queue_overflow)) <= 2_000, (st, c)
     print(f"flood: sent {st.events_sent}, delivered {c.events}, dropped worker {c.dropped_worker_overflow}, "
           f"queue {c.dropped_queue_overflow}; {lag}")
     assert lag.ok(), str(lag)

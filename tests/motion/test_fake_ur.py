@@ -82,8 +82,9 @@ def test_malformed_packets_are_logged_and_ignored(fake_ur):
     s.close()
     state = fake_ur.hooks.state()  # still alive and answering
     assert state["robot_mode"] == 7
-    assert "unknown package type 200" in fake_ur.log()
-    assert "unknown input recipe 9" in fake_ur.log()
+    # the fake handles that connection in its own thread: poll its log with a deadline
+    wait_until(lambda: "unknown package type 200" in fake_ur.log(), 2.0, "unknown type logged")
+    wait_until(lambda: "unknown input recipe 9" in fake_ur.log(), 2.0, "unknown recipe logged")
 
 
 def test_controller_watchdog_stops_the_program_when_the_kicks_stop(fake_ur):
