@@ -4,7 +4,7 @@ robot:
   profile: ur10              # config/robots/ur10.yaml
   host: 127.0.0.2            # the fake controller (ur_rtde has fixed ports: fakes bind their own address)
   connect_timeout_s: 5.0
-  state_timeout_s: 0.1
+  state_timeout_s: 0.25       # the Python fake controller can stall ~0.1 s on a loaded host; 0.1 on a real UR
   state_latency_s: 0.002
   home_q: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
 
