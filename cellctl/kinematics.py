@@ -11,6 +11,7 @@ expressed in base axes (pinocchio's LOCAL_WORLD_ALIGNED — what RTDE reports as
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 from typing import Iterator, Literal, Mapping
 
@@ -194,7 +195,7 @@ class UrKinematics:
     def _seeds(self, seed: Array, T: Array, restarts: int) -> Iterator[Array]:
         """The caller's seed, then deterministic pseudo-random seeds (the same target gives the same ones)."""
         yield seed
-        rng = np.random.default_rng(abs(hash(T.round(9).tobytes())) % (2**32))
+        rng = np.random.default_rng(zlib.crc32(T.round(9).tobytes()))
         lo = np.maximum(self.q_min, -np.pi)
         hi = np.minimum(self.q_max, np.pi)
         for _ in range(restarts):

@@ -325,23 +325,7 @@ class EventSensor:
         b, fire = self._b[:m], self._fire[:m]
         self._lowpass(idx, L0, L1, dt, self.lp, self.ref, self.c_on, self.c_off, self.leak,
                       p.tau_1klux_s * 1000.0, p.tau_max_s, b, fire)
-        ks = np.flatnonzero(fire)
-        parts_t, parts_i, parts_p = [], [], []
-        start = 0
-        while True:
-            n, nxt = _events_step(idx, ks, b, t0, dt, self.lp, self.ref, self.t_last, self.c_on, self.c_off,
-                                  self.leak, p.refractory_s, self._t, self._i, self._p, 0, start)
-            parts_t.append(self._t[:n].copy())
-            parts_i.append(self._i[:n].copy())
-            parts_p.append(self._p[:n].copy())
-            if nxt >= ks.shape[0]:
-                break
-            if nxt == start and n == 0:
-                self._grow()
-            start = nxt
-        if len(parts_t) == 1:
-            return parts_t[0], parts_i[0], parts_p[0]
-        return np.concatenate(parts_t), np.concatenate(parts_i), np.concatenate(parts_p)
+        return self._fire_events(idx, np.flatnonzero(fire), b, t0, dt)
 
     def full_step(self, pix: NDArray[np.int64], L0: NDArray[np.float64], L1: NDArray[np.float64], t0: float,
                   dt: float, max_dlog: float, n_levels: int, level: NDArray[np.int8]

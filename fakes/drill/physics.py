@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from cellctl.config.drill import DrillRegisters
+from fakes.substeps import MAX_SPAN_S, substeps
 
 __all__ = ["Material", "MATERIALS", "DrillParams", "DrillModel", "ModbusError",
            "CTRL_ENABLE", "CTRL_SPINDLE_RUN", "CTRL_FEED_ADVANCE", "CTRL_FEED_RETRACT", "CTRL_FAULT_RESET"]
@@ -252,16 +253,9 @@ class DrillModel:
     def step(self, now: float) -> None:
         """Advance to ``now`` in substeps of at most 2 ms (a starved process keeps wall-clock time; at most
         0.2 s are simulated at once, e.g. after a freeze)."""
-        dt = now - self._t
-        if dt <= 0:
-            return
-        if dt > 0.2:
-            self._t = now - 0.2
-            dt = 0.2
-        n = max(1, math.ceil(dt / 0.002))
-        t0 = self._t
-        for k in range(1, n + 1):
-            self._substep(t0 + dt * k / n)
+        self._t = max(self._t, now - MAX_SPAN_S)
+        for t in substeps(self._t, now):
+            self._substep(t)
 
     def _substep(self, now: float) -> None:
         s, p = self.s, self.p

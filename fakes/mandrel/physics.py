@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from typing import Callable
+from fakes.substeps import MAX_SPAN_S, substeps
 
 __all__ = ["MandrelParams", "MandrelPhysics", "Drive402", "SdoRefusal"]
 
@@ -231,16 +232,9 @@ class MandrelPhysics:
     def step(self, now: float) -> None:
         """Advance to ``now`` in substeps of at most 2 ms (a starved process keeps wall-clock time; at most
         0.2 s are simulated at once, e.g. after a freeze)."""
-        dt = now - self._t
-        if dt <= 0:
-            return
-        if dt > 0.2:
-            self._t = now - 0.2
-            dt = 0.2
-        n = max(1, math.ceil(dt / 0.002))
-        t0 = self._t
-        for k in range(1, n + 1):
-            self._substep(t0 + dt * k / n)
+        self._t = max(self._t, now - MAX_SPAN_S)
+        for t in substeps(self._t, now):
+            self._substep(t)
 
     def _substep(self, now: float) -> None:
         dt = now - self._t
