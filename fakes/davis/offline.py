@@ -1,6 +1,6 @@
 """Offline simulation: events, optional APS frames and ground truth of a scripted camera trajectory.
 
-The API is the simulator contract (``docs/helpers/SIM_CONTRACT.md``)::
+The API is the simulator contract (``docs/simulator-api.md``)::
 
     rec = simulate(scene, camera=CameraModel, trajectory=f, duration=1.0, seed=0, aps_rate_hz=25.0)
     rec.events; rec.camera_epoch_us; rec.pose_at(t_us); rec.holes_px(t_us); rec.frames

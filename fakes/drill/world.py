@@ -1,6 +1,6 @@
 """The part of the simulated world the end-effector fakes need: the workpiece and the tool's true pose.
 
-Frames (docs/helpers/SIM_CONTRACT.md, cellctl.geometry): ``W`` is the plate frame, origin at the plate
+Frames (docs/simulator-api.md, cellctl.geometry): ``W`` is the plate frame, origin at the plate
 centre on the near surface, z into the plate (the drilling direction).  A hole frame ``h_i`` sits at the
 hole centre on the near surface with the axes of W.  ``S`` is the split-pin (mandrel) tip when the mandrel
 is fully retracted, ``D`` the drill tip when the feed is at home; both move along their own z axis.
