@@ -241,6 +241,28 @@ class ReferenceView:
         return P_R @ self.B_T_R[:3, :3].T + self.B_T_R[:3, 3]
 
 
+@njit(cache=True, inline="always")
+def _ray_in_reference(px, py, pz, dx, dy, dz, Rr, Cr, fr, cxr, cyr):
+    """A ray (origin p, direction d, in B) seen by the reference view R: its image is u = Au + Bu·(1/z),
+    v = Av + Bv·(1/z) over the inverse depth 1/z of R (the plane-induced homographies of the sweep).
+    ``czR`` is the depth of the ray's origin in R; ``ok`` is False when the ray runs parallel to or away
+    from R's image planes."""
+    qx = px - Cr[0]
+    qy = py - Cr[1]
+    qz = pz - Cr[2]
+    cxR = Rr[0, 0] * qx + Rr[1, 0] * qy + Rr[2, 0] * qz
+    cyR = Rr[0, 1] * qx + Rr[1, 1] * qy + Rr[2, 1] * qz
+    czR = Rr[0, 2] * qx + Rr[1, 2] * qy + Rr[2, 2] * qz
+    dxR = Rr[0, 0] * dx + Rr[1, 0] * dy + Rr[2, 0] * dz
+    dyR = Rr[0, 1] * dx + Rr[1, 1] * dy + Rr[2, 1] * dz
+    dzR = Rr[0, 2] * dx + Rr[1, 2] * dy + Rr[2, 2] * dz
+    if dzR <= 1e-9:
+        return False, czR, 0.0, 0.0, 0.0, 0.0
+    rx = dxR / dzR
+    ry = dyR / dzR
+    return True, czR, fr * rx + cxr, fr * ry + cyr, fr * (cxR - czR * rx), fr * (cyR - czR * ry)
+
+
 @njit(cache=True)
 def _vote_kernel(u, v, t, T, R, C, fx, fy, cx, cy, Rr, Cr, fr, cxr, cyr, inv_z, dsi, stride):
     H, W, N = dsi.shape
@@ -250,24 +272,9 @@ def _vote_kernel(u, v, t, T, R, C, fx, fy, cx, cy, Rr, Cr, fr, cxr, cyr, inv_z, 
     for i in range(0, u.shape[0], stride):
         j = _seek(T, j, t[i])
         px, py, pz, dx, dy, dz = _ray(u[i], v[i], t[i], j, T, R, C, fx, fy, cx, cy)
-        # into the reference frame R
-        qx = px - Cr[0]
-        qy = py - Cr[1]
-        qz = pz - Cr[2]
-        cxR = Rr[0, 0] * qx + Rr[1, 0] * qy + Rr[2, 0] * qz
-        cyR = Rr[0, 1] * qx + Rr[1, 1] * qy + Rr[2, 1] * qz
-        czR = Rr[0, 2] * qx + Rr[1, 2] * qy + Rr[2, 2] * qz
-        dxR = Rr[0, 0] * dx + Rr[1, 0] * dy + Rr[2, 0] * dz
-        dyR = Rr[0, 1] * dx + Rr[1, 1] * dy + Rr[2, 1] * dz
-        dzR = Rr[0, 2] * dx + Rr[1, 2] * dy + Rr[2, 2] * dz
-        if dzR <= 1e-9:
+        ok, czR, Au, Av, Bu, Bv = _ray_in_reference(px, py, pz, dx, dy, dz, Rr, Cr, fr, cxr, cyr)
+        if not ok:
             continue
-        rx = dxR / dzR
-        ry = dyR / dzR
-        Au = fr * rx + cxr
-        Av = fr * ry + cyr
-        Bu = fr * (cxR - czR * rx)
-        Bv = fr * (cyR - czR * ry)
         # planes k where the ray is in front of its camera and inside the image: u, v are linear in
         # inverse depth, so the valid k form one interval (no per-plane branches below)
         k0 = 0
@@ -476,23 +483,9 @@ def _gate_kernel(u, v, t, T, R, C, fx, fy, cx, cy, Rr, Cr, fr, cxr, cyr, plane_i
         labels[i] = -1
         j = _seek(T, j, t[i])
         px, py, pz, dx, dy, dz = _ray(u[i], v[i], t[i], j, T, R, C, fx, fy, cx, cy)
-        qx = px - Cr[0]
-        qy = py - Cr[1]
-        qz = pz - Cr[2]
-        cxR = Rr[0, 0] * qx + Rr[1, 0] * qy + Rr[2, 0] * qz
-        cyR = Rr[0, 1] * qx + Rr[1, 1] * qy + Rr[2, 1] * qz
-        czR = Rr[0, 2] * qx + Rr[1, 2] * qy + Rr[2, 2] * qz
-        dxR = Rr[0, 0] * dx + Rr[1, 0] * dy + Rr[2, 0] * dz
-        dyR = Rr[0, 1] * dx + Rr[1, 1] * dy + Rr[2, 1] * dz
-        dzR = Rr[0, 2] * dx + Rr[1, 2] * dy + Rr[2, 2] * dz
-        if dzR <= 1e-9:
+        ok, czR, Au, Av, Bu, Bv = _ray_in_reference(px, py, pz, dx, dy, dz, Rr, Cr, fr, cxr, cyr)
+        if not ok:
             continue
-        rx = dxR / dzR
-        ry = dyR / dzR
-        Au = fr * rx + cxr
-        Av = fr * ry + cyr
-        Bu = fr * (cxR - czR * rx)
-        Bv = fr * (cyR - czR * ry)
         inv = 1.0 / (dx * dx + dy * dy + dz * dz)
         best = 1.0
         for k in range(n_occ):
