@@ -54,6 +54,28 @@ class SensorParams:
             raise ValueError(f"SensorParams.contrast_threshold must be > 0, got {self.contrast_threshold}")
 
 
+@nb.njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _pixel_step(k, i, la, lb, dt, lp, ref, c_on, c_off, leak, tau_k, tau_max, b_out, fire):
+    """Pixel ``i`` (position ``k``) over one step whose log intensity ramps from ``la`` to ``lb``: the
+    photoreceptor low-pass (exact first-order response to a ramp, time constant falling with the
+    photocurrent) and the leak; flags ``fire`` when it crosses ref ± C, else finishes the pixel."""
+    a = lp[i]
+    tau = tau_k * np.exp(-0.5 * (la + lb))
+    if tau > tau_max:
+        tau = tau_max
+    x = dt / tau
+    e = np.exp(-x) if x < 30.0 else 0.0
+    b = lb - (lb - la) / x * (1.0 - e) + (a - la) * e
+    r = ref[i] - leak[i] * c_on[i] * dt
+    b_out[k] = b
+    if b - r >= c_on[i] or r - b >= c_off[i]:
+        fire[k] = 1
+    else:
+        fire[k] = 0
+        lp[i] = b
+        ref[i] = r
+
+
 def _lowpass_py(idx, L0, L1, dt, lp, ref, c_on, c_off, leak, tau_k, tau_max, b_out, fire):
     """Parallel pass: photoreceptor low-pass and leak of every pixel; flags pixels that cross ref ± C.
 
@@ -61,24 +83,7 @@ def _lowpass_py(idx, L0, L1, dt, lp, ref, c_on, c_off, leak, tau_k, tau_max, b_o
     serial event pass with their new filtered value in ``b_out``.
     """
     for k in nb.prange(idx.shape[0]):
-        i = idx[k]
-        a = lp[i]
-        la = L0[k]
-        lb = L1[k]
-        tau = tau_k * np.exp(-0.5 * (la + lb))  # time constant falls with photocurrent
-        if tau > tau_max:
-            tau = tau_max
-        x = dt / tau
-        e = np.exp(-x) if x < 30.0 else 0.0
-        b = lb - (lb - la) / x * (1.0 - e) + (a - la) * e  # exact first-order response to a ramp
-        r = ref[i] - leak[i] * c_on[i] * dt
-        b_out[k] = b
-        if b - r >= c_on[i] or r - b >= c_off[i]:
-            fire[k] = 1
-        else:
-            fire[k] = 0
-            lp[i] = b
-            ref[i] = r
+        _pixel_step(k, idx[k], L0[k], L1[k], dt, lp, ref, c_on, c_off, leak, tau_k, tau_max, b_out, fire)
 
 
 _lowpass_serial = nb.njit(cache=True, fastmath=True, error_model="numpy")(_lowpass_py)
@@ -107,22 +112,7 @@ def _full_pass_py(pix, L0, L1, dt, max_dlog, n_levels, lp, ref, c_on, c_off, lea
             fire[k] = 0
             continue
         level[k] = 0
-        i = pix[k]
-        a = lp[i]
-        tau = tau_k * np.exp(-0.5 * (la + lb))
-        if tau > tau_max:
-            tau = tau_max
-        x = dt / tau
-        e = np.exp(-x) if x < 30.0 else 0.0
-        b = lb - (lb - la) / x * (1.0 - e) + (a - la) * e
-        r = ref[i] - leak[i] * c_on[i] * dt
-        b_out[k] = b
-        if b - r >= c_on[i] or r - b >= c_off[i]:
-            fire[k] = 1
-        else:
-            fire[k] = 0
-            lp[i] = b
-            ref[i] = r
+        _pixel_step(k, pix[k], la, lb, dt, lp, ref, c_on, c_off, leak, tau_k, tau_max, b_out, fire)
 
 
 _full_pass_serial = nb.njit(cache=True, fastmath=True, error_model="numpy")(_full_pass_py)
