@@ -24,26 +24,9 @@ sys.path.insert(0, str(ROOT))
 
 from cellctl.client import OperatorClient, RpcError  # noqa: E402
 from cellctl.demo import DaemonProcess, FakeCellProcess, temp_cell_config  # noqa: E402
+from fakes.ur.addresses import free_loopback_host as free_host  # noqa: E402
 
 HOME = [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
-
-
-def free_host() -> str:
-    import random
-    import socket
-
-    rng = random.Random()
-    for _ in range(200):
-        host = f"127.{rng.randint(1, 250)}.{rng.randint(1, 250)}.{rng.randint(2, 250)}"
-        s = socket.socket()
-        try:
-            s.bind((host, 30004))
-            return host
-        except OSError:
-            continue
-        finally:
-            s.close()
-    raise RuntimeError("no free loopback address")
 
 
 def round_trips(c: OperatorClient, n: int, method: str, params: dict | None = None) -> np.ndarray:

@@ -51,6 +51,17 @@ def temp_cell_config(src: Path, tmp: Path, *, host: str | None = None, profile: 
     return out
 
 
+def _terminate(proc: subprocess.Popen, grace_s: float = 10.0) -> None:
+    """SIGTERM, then SIGKILL if the process has not exited within ``grace_s``."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(grace_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
 class FakeCellProcess:
     """The fake cell (or just the fake UR controller) as a subprocess; ``stop()`` always cleans up."""
 
@@ -91,13 +102,7 @@ class FakeCellProcess:
         raise RuntimeError(f"the fake cell did not start: {self.log_path.read_text(errors='replace')[-2000:]}")
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
+        _terminate(self.proc)
         self._log.close()
 
 
@@ -118,13 +123,7 @@ class FakeToolProcess:
             raise RuntimeError(f"{self.module} did not start: {self.log_path.read_text(errors='replace')[-2000:]}")
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
+        _terminate(self.proc)
         self._log.close()
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import random
 import signal
 import socket
 import subprocess
@@ -17,6 +16,7 @@ from typing import Any
 import yaml
 
 from cellctl.client import OperatorClient, Unreachable
+from fakes.ur.addresses import free_loopback_host
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -152,22 +152,6 @@ def wait_status(d: DaemonProcess, pred: Any, timeout: float = 10.0) -> dict[str,
         time.sleep(0.02)
     raise AssertionError(f"status condition not reached in {timeout} s; last state={last.get('state')} "
                          f"reason={last.get('reason')}\n{d.log()[-3000:]}")
-
-
-def free_loopback_host() -> str:
-    """A 127.x.y.z address whose RTDE port is free (ur_rtde's ports are fixed; each fake gets an address)."""
-    rng = random.Random(os.getpid() ^ time.monotonic_ns())
-    for _ in range(200):
-        host = f"127.{rng.randint(1, 250)}.{rng.randint(1, 250)}.{rng.randint(2, 250)}"
-        s = socket.socket()
-        try:
-            s.bind((host, 30004))
-            return host
-        except OSError:
-            continue
-        finally:
-            s.close()
-    raise RuntimeError("no free loopback address for a fake controller")
 
 
 class FakeController:

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
-import os
-import socket
 import subprocess
 import sys
 import time
@@ -15,6 +12,7 @@ import pytest
 from fakes.drill.world import load_world
 
 from .conftest import ROOT, start_fake, stop_fake, wait_until
+from fakes.ur.addresses import free_loopback_host as _free_host
 
 
 def test_place_at_hole_puts_the_mandrel_axis_where_asked(world_file):
@@ -35,24 +33,6 @@ def test_bad_world_file_names_the_key(tmp_path):
     p.write_text("plate: {B_T_W: {rotation: [0, 0, 0]}}\n")
     with pytest.raises(ValueError, match=r"plate\.B_T_W: expected \{translation"):
         load_world(p)
-
-
-_n = itertools.count()
-
-
-def _free_host() -> str:
-    for _ in range(200):
-        n = (os.getpid() * 7 + next(_n)) % 40000
-        host = f"127.{100 + n // 62500 % 100}.{n // 250 % 250}.{n % 250 + 2}"
-        s = socket.socket()
-        try:
-            s.bind((host, 30004))
-            return host
-        except OSError:
-            continue
-        finally:
-            s.close()
-    raise RuntimeError("no free loopback address")
 
 
 def test_drill_fake_follows_the_true_flange_pose_of_the_fake_arm(world_file):

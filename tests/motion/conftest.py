@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import itertools
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -16,27 +14,9 @@ import pytest
 from cellctl.config import load_robot_profile
 from cellctl.config.robot import RobotConfig
 from fakes.ur.hooks import HookClient
+from fakes.ur.addresses import free_loopback_host as _free_host
 
 ROOT = Path(__file__).resolve().parents[2]
-_hosts = itertools.count(0)
-
-
-def _free_host() -> str:
-    """A loopback address whose RTDE port is free (tests in parallel each get their own)."""
-    base = 20 + (os.getpid() % 20) * 10
-    for _ in range(400):
-        n = base + next(_hosts)
-        host = f"127.0.{1 + (n // 250) % 200}.{n % 250 + 2}"
-        s = socket.socket()
-        try:
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            s.bind((host, 30004))
-            return host
-        except OSError:
-            continue
-        finally:
-            s.close()
-    raise RuntimeError("no free loopback address for a fake controller")
 
 
 @dataclass
