@@ -48,8 +48,8 @@ class ToolInterlock:
         st = self.mandrel.status() if self.mandrel is not None else None
         if st is None:
             return "unknown", "the mandrel unit's state is unknown (no link or no status yet)"
-        if st.expanded or st.clamp_force_n > self.clamp_force_free_n:
-            return "clamped", (f"the mandrel is clamped (expander {'open' if st.expanded else 'closed'}, "
+        if not st.collapsed or st.clamp_force_n > self.clamp_force_free_n:
+            return "clamped", (f"the mandrel is clamped (expander {_expander(st)}, "
                                f"clamp force {st.clamp_force_n:.0f} N)")
         if st.position_m > self.extended_m:
             return "extended", f"the mandrel is extended {st.position_m * 1e3:.2f} mm (it may be in a hole)"
@@ -83,7 +83,7 @@ class ToolInterlock:
         if st is None:
             why = "the mandrel unit's state is unknown"
         elif not st.expanded or st.clamp_force_n < self.spindle_min_clamp_n:
-            why = (f"the cell is not clamped (expander {'open' if st.expanded else 'closed'}, clamp force "
+            why = (f"the cell is not clamped (expander {_expander(st)}, clamp force "
                    f"{st.clamp_force_n:.0f} N < {self.spindle_min_clamp_n:.0f} N)")
         else:
             return None
@@ -99,3 +99,7 @@ class ToolInterlock:
         why = self.spindle_refusal()
         if why is not None:
             raise InterlockRefused(why)
+
+
+def _expander(st: Any) -> str:
+    return "open" if st.expanded else "closed" if st.collapsed else "half open"

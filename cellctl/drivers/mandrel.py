@@ -79,9 +79,10 @@ class MandrelStatus:
     statusword: int
     position_m: float
     clamp_force_n: float
-    expanded: bool
+    expanded: bool  # the expander fully open (0x2003 reads 1)
     error_register: int
     host_time: float  # monotonic time of the last TPDO
+    collapsed: bool = True  # the expander fully closed (0x2003 reads 0; 2 while it opens or closes)
 
     @property
     def state(self) -> str:
@@ -370,8 +371,8 @@ class CanopenMandrel:
     def status(self) -> MandrelStatus | None:
         if self._sw is None:
             return None
-        return MandrelStatus(self._sw, self._pos * 1e-6, self._force * 0.1, bool(self._exp), self._errreg,
-                             self._t_pdo or 0.0)
+        return MandrelStatus(self._sw, self._pos * 1e-6, self._force * 0.1, self._exp == 1, self._errreg,
+                             self._t_pdo or 0.0, collapsed=self._exp == 0)
 
     async def _wait_heartbeat(self, timeout: float) -> None:
         deadline = time.monotonic() + timeout
@@ -524,12 +525,14 @@ class CanopenMandrel:
             await self._set_mode(-1)
             await self._wait(lambda s: s.clamp_force_n <= RELEASED_FORCE_N, c.clamp_timeout_s, "clamp released")
         await self._sdo_write(0x2003, 0)
-        await self._wait(lambda s: not s.expanded, c.expand_timeout_s, "expander collapsed")
+        # fully closed, not merely no longer fully open: drawing the pin out with the expander half open
+        # would drag it through the bore (seen by the fault matrix, harness/faults)
+        await self._wait(lambda s: s.collapsed, c.expand_timeout_s, "expander collapsed")
         await self._set_mode(1)
 
     async def retract(self) -> MoveResult:
         self._require()
-        if self.status().expanded:
+        if not self.status().collapsed:
             raise CommandRefused(f"{self.name}: retract with the expander open would pull the workpiece: "
                                  f"release() first")
         return await self._move_to(0.0, "retraction to 0", sample_insertion=False)

@@ -706,7 +706,7 @@ async def unwind_tool(ctx: Any, why: str) -> None:
     if mandrel is None or not mandrel.health.connected or mandrel.health.fault:
         raise RuntimeError("the mandrel unit is not usable: the tool may still be in the hole")
     st = mandrel.status()
-    if st is not None and (st.expanded or st.clamp_force_n > 5.0):
+    if st is not None and (not st.collapsed or st.clamp_force_n > 5.0):
         await mandrel.release()
     st = mandrel.status()
     if st is not None and st.position_m > 0.0003:

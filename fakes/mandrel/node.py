@@ -95,7 +95,7 @@ class MandrelNode:
             if index == 0x2001:
                 return int(round(ph.s.clamp_force * 10))
             if index == 0x2003:
-                return 1 if ph.s.expansion >= 0.999 else 0
+                return _expansion_state(ph.s.expansion)
             if index == 0x2004:
                 return int(round(ph.s.insertion_force * 10))
             if index == 0x1001:
@@ -190,7 +190,7 @@ class MandrelNode:
         t1["Statusword"].raw = ph.statusword()
         t1["Position actual value"].raw = int(round(ph.s.p * 1e6))
         t2["Clamp force actual"].raw = int(round(ph.s.clamp_force * 10))
-        t2["Expansion"].raw = 1 if ph.s.expansion >= 0.999 else 0
+        t2["Expansion"].raw = _expansion_state(ph.s.expansion)
         t2["Error register"].raw = ph.d.error_register
         t1.transmit()
         t2.transmit()
@@ -271,3 +271,8 @@ class MandrelNode:
             return self.world.tool.B_T_E.tolist()
 
         return {k: v for k, v in locals().items() if callable(v)}
+
+
+def _expansion_state(expansion: float) -> int:
+    """0x2003 as read: 0 collapsed, 1 fully open, 2 in between (opening or closing)."""
+    return 0 if expansion <= 0.001 else 1 if expansion >= 0.999 else 2

@@ -43,7 +43,10 @@ async def test_full_cycle_extend_expand_clamp_release_retract(mandrel, mandrel_f
     assert fake["position_m"] == pytest.approx(0.006, abs=5e-5)
     await mandrel.release()
     st = mandrel.status()
-    assert st.clamp_force_n < 2.0 and not st.expanded
+    assert st.clamp_force_n < 2.0 and not st.expanded and st.collapsed
+    # the fake's truth: the expander is fully closed before release() returns — the old driver returned as
+    # soon as it was no longer fully open and drew the pin out with it half open (the fault matrix saw it)
+    assert mandrel_fake.hooks("status")["expansion"] == 0.0
     r = await mandrel.retract()
     assert r.position_m == pytest.approx(0.0, abs=2e-5)
     assert mandrel.health.fault is None

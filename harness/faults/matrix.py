@@ -1,0 +1,203 @@
+"""The fault matrix of the drilling job (issue 19): the states a fault can hit, the faults, and — in one
+table, :func:`expected` — what must follow each fault in each state.
+
+A *cell* is one (state, fault).  The states are those of one reference hole's cycle (DESIGN.md §3 and
+:mod:`cellctl.fsm.drilling`), with DRILL split into the drill unit's phases, plus the job paused and the
+return home.  The faults come through the fakes' hooks (fakes/README.md) or from the host (signals, the
+file-size limit standing in for a full disk).  Nothing here talks to a device: :mod:`harness.faults.run`
+does.
+
+What a fault must lead to is written as rules over fault classes and state groups, so that the table
+reads as the cell's policy:
+
+* a device that faults or goes silent → ``fault``, the job ``failed``; the step's safe exit runs; the tool
+  is taken out of the hole automatically when the mandrel unit can still be commanded, else the operator
+  unwinds it (``cellctl unwind``) once the unit is back;
+* a robot protective or emergency stop → the job ``paused`` (the controller stopped the arm; the tool
+  steps' units are stopped too); the way back is the pendant, then ``resume``;
+* an operator pause or stop is taken at the next safe point (never with the tool in the hole), an abort
+  at once;
+* a daemon killed or stopped by the host → after the restart the job is ``interrupted``; a hole that was
+  being drilled is ``needs_inspection`` and is never drilled again on its own;
+* wherever drilling was under way when the job was left, the hole is ``needs_inspection``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["STATES", "FAULTS", "State", "Fault", "Expected", "NotApplicable", "expected", "cells",
+           "ENGAGED", "CI_SAMPLE"]
+
+
+@dataclass(frozen=True)
+class State:
+    name: str
+    leaf: str  #: the daemon's state leaf the fault is injected in
+    phase: str | None = None  #: a finer moment inside it, read from the fakes' truth (see run.py)
+    engaged: bool = False  #: the tool is in the hole (the arm must not move)
+    camera: bool = False  #: only on the fake cell with the camera (a vision job)
+    doc: str = ""
+
+
+STATES: tuple[State, ...] = (
+    State("scanning", "scanning", "moving", camera=True, doc="the event-camera scan along its path"),
+    State("approaching", "approaching", "moving", doc="PBVS to the hole's stance, the arm moving"),
+    State("aligning", "aligning", "moving", camera=True, doc="IBVS on the hole track"),
+    State("inserting", "inserting", "mandrel_out", engaged=True, doc="the mandrel extending into the hole"),
+    State("clamping", "clamping", "clamp_rising", engaged=True, doc="expanded, the clamp force rising"),
+    State("drilling.spindle_up", "drilling", "spindle_up", engaged=True, doc="spindle turning, feed at home"),
+    State("drilling.feeding", "drilling", "feeding", engaged=True, doc="the feed in the material"),
+    State("drilling.breakthrough", "drilling", "breakthrough", engaged=True,
+          doc="just after the unit saw the breakthrough"),
+    State("drilling.feed_back", "drilling", "feed_back", engaged=True, doc="the feed backing out, spindle on"),
+    State("releasing", "releasing", None, engaged=True, doc="clamp force to zero, expander collapsing"),
+    State("extracting", "extracting", "mandrel_in", engaged=True, doc="the mandrel drawn out of the hole"),
+    State("retracting", "retracting", "moving", doc="backing off the hole"),
+    State("homing", "returning", "moving", doc="the job's return home"),
+    State("paused", "paused", None, doc="the job held by the operator at a safe point"),
+)
+
+ENGAGED = tuple(s.name for s in STATES if s.engaged)
+DRILLING = tuple(s.name for s in STATES if s.leaf == "drilling")
+
+
+@dataclass(frozen=True)
+class Fault:
+    name: str
+    kind: str  #: device | safety_stop | operator | host | process
+    device: str
+    doc: str
+    applies: tuple[str, ...] | None = None  #: the states where it can act (None: all)
+    why_not: str = ""  #: why it cannot act elsewhere
+
+
+_SPINDLE = DRILLING
+FAULTS: tuple[Fault, ...] = (
+    Fault("arm.link_dropped", "device", "arm", "every RTDE, dashboard and script connection closed"),
+    Fault("arm.frozen", "device", "arm", "the controller stops sending RTDE data, sockets stay open"),
+    Fault("arm.protective_stop", "safety_stop", "arm", "a protective stop, as from a collision"),
+    Fault("arm.emergency_stop", "safety_stop", "arm", "the robot's emergency stop (power off)"),
+    Fault("arm.reboot", "device", "arm", "the controller reboots: connections refused for 3 s, back powered off"),
+    Fault("camera.hang", "device", "camera", "the DV stream stops, the connection stays open"),
+    Fault("camera.flood", "process", "camera", "12 M events/s for 1 s, beyond the driver's capacity"),
+    Fault("camera.garbage", "device", "camera", "4 kB of garbage on the DV stream"),
+    Fault("camera.tracker_lost", "process", "camera", "the scene goes dark: events without the plate's edges"),
+    Fault("drill.stall", "device", "drill", "the spindle seizes (over-current trip)", _SPINDLE,
+          "the spindle is not turning: a stall needs it turning"),
+    Fault("drill.overcurrent", "device", "drill", "a worn drill: current × 3 (over-current trip)", _SPINDLE,
+          "the spindle is not turning"),
+    Fault("drill.comm_timeout", "device", "drill", "the unit stops answering Modbus (it hangs)"),
+    Fault("drill.link_lost", "device", "drill", "the RS-485 link is cut"),
+    Fault("drill.no_breakthrough", "process", "drill", "the feed reaches depth without a breakthrough",
+          ("drilling.spindle_up", "drilling.feeding"), "the breakthrough is already seen or not due"),
+    Fault("mandrel.jam", "device", "mandrel", "the split pin jams in the hole", ("inserting", "extracting"),
+          "the mandrel axis is not moving in the hole"),
+    Fault("mandrel.clamp_lost", "device", "mandrel", "the clamp force is lost (slip)",
+          ("clamping", *DRILLING), "the tool is not clamped"),
+    Fault("mandrel.emcy", "device", "mandrel", "the drive's over-current EMCY (fault state)"),
+    Fault("mandrel.heartbeat_lost", "device", "mandrel", "the node's heartbeat stops"),
+    Fault("mandrel.link_lost", "device", "mandrel", "the CAN link (socketcand) is cut"),
+    Fault("operator.pause", "operator", "operator", "cellctl pause"),
+    Fault("operator.stop", "operator", "operator", "cellctl stop"),
+    Fault("operator.abort", "operator", "operator", "cellctl abort"),
+    Fault("host.sigterm", "host", "host", "SIGTERM to the daemon; the service manager starts it again"),
+    Fault("host.sigkill", "host", "host", "SIGKILL to the daemon (a crash, a power loss), then a restart"),
+    Fault("host.loop_stall", "host", "host", "the daemon's process stopped for 500 ms (SIGSTOP, SIGCONT)"),
+    Fault("host.disk_full", "device", "journal", "the journal's files may not grow (RLIMIT_FSIZE)"),
+)
+
+
+@dataclass(frozen=True)
+class Expected:
+    """What must follow one fault in one state."""
+
+    settle: tuple[str, ...]  #: the daemon state(s) it must settle in after the fault
+    job: str  #: the job's journal status then (after a restart: the recovered job's)
+    hole: str | None  #: the nutplate hole being drilled: its journal state (None: no hole was being drilled)
+    tool_auto_unwound: bool  #: the tool is out of the hole without an operator (False: ``cellctl unwind``)
+    way_back: str  #: what brings the cell back (said in the table)
+    completes: bool = False  #: the job goes on to complete by itself (no fault: the operator resumes or nothing)
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+@dataclass(frozen=True)
+class NotApplicable:
+    why: str
+
+
+def expected(state: State, fault: Fault) -> Expected | NotApplicable:
+    """The one table: the expected outcome of ``fault`` in ``state``."""
+    if fault.device == "camera" and not state.camera:
+        return NotApplicable("the camera is not used in this state; its fault is seen at the next SCAN or "
+                             "ALIGN (camera faults run on the vision rig's camera states)")
+    if fault.applies is not None and state.name not in fault.applies:
+        return NotApplicable(fault.why_not)
+    drilling = state.leaf == "drilling"
+    hole_after_fault = "needs_inspection" if drilling else None
+    engaged = state.engaged
+    if state.name == "paused":
+        if fault.name == "operator.pause":
+            return NotApplicable("already paused (pause is refused while paused)")
+        if fault.name in ("operator.stop", "operator.abort"):
+            return Expected(("idle",), "stopped" if fault.name == "operator.stop" else "aborted", None, True,
+                            "none: the job ends", notes=("held at a safe point: the tool is out",))
+    k = fault.kind
+    if k == "operator":
+        if fault.name == "operator.abort":
+            return Expected(("idle",), "aborted", hole_after_fault, True, "none: the job ends")
+        if fault.name == "operator.stop":
+            # finishes the step and ends at the next checkpoint where the tool is out
+            return Expected(("idle",), "stopped", "drilled" if drilling else None, True, "none: the job ends",
+                            notes=("the current step finishes; with the tool in the hole, the hole's cycle "
+                                   "finishes to the next safe point",))
+        return Expected(("paused",), "paused", "drilled" if drilling else None, True, "resume",
+                        completes=True, notes=("held at the next safe point (tool out)",))
+    if k == "safety_stop":
+        return Expected(("paused",), "paused", hole_after_fault, True,
+                        "the pendant (release, power on, unlock), then resume", completes=True)
+    if k == "host":
+        if fault.name == "host.loop_stall":
+            return Expected(("*",), "completed", "drilled" if drilling else None, True, "none: rides through",
+                            completes=True, notes=("the devices' watchdogs outlast 500 ms (LOADED_HOST)",))
+        return Expected(("idle", "fault"), "interrupted", hole_after_fault, not engaged,
+                        "restart; reset if the devices faulted; unwind if the tool was in the hole")
+    if k == "process":
+        if fault.name == "drill.no_breakthrough":
+            return Expected(("*",), "completed", "needs_inspection", True, "none: the hole waits for inspection",
+                            completes=True)
+        # camera flood / tracker lost: the perception's own reaction (drop, reacquire or fail the step)
+        return Expected(("*",), "completed|failed", None, True, "reset if the step failed")
+    # a device fault
+    mandrel_down = fault.device == "mandrel" and fault.name != "mandrel.jam"
+    return Expected(("fault",), "failed", hole_after_fault, not (engaged and mandrel_down),
+                    "clear the cause, reset" + ("; unwind once the unit is back" if engaged and mandrel_down else ""))
+
+
+def cells(with_camera: bool = False) -> list[tuple[State, Fault, Expected | NotApplicable]]:
+    out = []
+    for s in STATES:
+        if s.camera and not with_camera:
+            continue
+        for f in FAULTS:
+            if f.device == "camera" and not with_camera:
+                continue
+            out.append((s, f, expected(s, f)))
+    return out
+
+
+#: the fixed sample ``make test`` runs (tests/faults/test_matrix.py); bench/faults.py runs every cell
+CI_SAMPLE: tuple[tuple[str, str], ...] = (
+    ("drilling.feeding", "drill.stall"),
+    ("drilling.feeding", "host.sigkill"),
+    ("clamping", "mandrel.emcy"),
+    ("approaching", "arm.protective_stop"),
+    ("inserting", "operator.abort"),
+)
+
+
+def find(state: str, fault: str) -> tuple[State, Fault, Expected | NotApplicable]:
+    s = next(x for x in STATES if x.name == state)
+    f = next(x for x in FAULTS if x.name == fault)
+    return s, f, expected(s, f)
