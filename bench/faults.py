@@ -58,6 +58,24 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
             r = by.get((s, f))
             row.append(" " if r is None else "·" if not r.applicable else "✓" if r.passed else "✗")
         lines.append(f"| {s} | " + " | ".join(row) + " |")
+    lines += ["", "## What each fault must lead to (`harness.faults.matrix.expected`)", "",
+              "In a state with the tool out (approaching) and with the spindle in the material (drilling.feeding):", "",
+              "| fault | state | settles in | job | the hole being drilled | tool out by itself | way back |",
+              "|---|---|---|---|---|---|---|"]
+    from harness.faults.matrix import expected
+
+    for f in FAULTS:
+        if f.name not in faults:
+            continue
+        for sname in ("approaching", "drilling.feeding"):
+            st = next(x for x in STATES if x.name == sname)
+            e = expected(st, f)
+            if isinstance(e, NotApplicable):
+                lines.append(f"| `{f.name}` | {sname} | · not applicable: {e.why} | | | | |")
+            else:
+                lines.append(f"| `{f.name}` | {sname} | {' or '.join(e.settle).replace('*', 'the job ends')} | "
+                             f"{e.job} | {e.hole or '–'} | {'yes' if e.tool_auto_unwound else 'no: cellctl unwind'} | "
+                             f"{e.way_back} |")
     lines += ["", "## Time from the fault to the safe state (fakes' truth)", "",
               "Safe: the arm standing still, the feed not advancing and the spindle's run command off. "
               "Per fault class, over the cells where the fault stops the work (not the operator's pause/stop, "
@@ -99,12 +117,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--faults", nargs="*")
     ap.add_argument("--camera", action="store_true", help="the camera's states and faults (vision job; slow)")
     ap.add_argument("--no-resume", action="store_true", help="do not start the job again after a fault")
-    ap.add_argument("--out", default=str(REPO / "docs" / "faults.md"))
-    ap.add_argument("--json", default=str(REPO / "bench" / "faults-results.json"))
+    ap.add_argument("--out", help="the table (default: docs/faults.md for the whole matrix, else a temp file)")
+    ap.add_argument("--json", help="the raw results (default: beside the table, .json)")
     a = ap.parse_args(argv)
+    whole = not a.states and not a.faults
+    if a.out is None:
+        a.out = str(REPO / "docs" / "faults.md") if whole and not a.no_resume else tempfile.mktemp(
+            prefix="faults-", suffix=".md")
+    if a.json is None:
+        a.json = str(REPO / "bench" / "out" / "faults.json") if whole else str(Path(a.out).with_suffix(".json"))
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
     todo = [(s, f, e) for s, f, e in cells(a.camera) if _pick(s.name, a.states) and _pick(f.name, a.faults)]
     import os
+    import signal
 
+    def on_term(*_: object) -> None:  # a SIGTERM stops the rig's fakes and daemon too
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
     t0 = time.monotonic()
     load0 = os.getloadavg()[0]
     results: list[CellResult] = []

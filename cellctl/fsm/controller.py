@@ -278,6 +278,15 @@ class CellController:
             self._require_cause_cleared(method, leaf, allowed)
         elif method in ("home", "resume"):
             self._require_cause_cleared(method, leaf, allowed)
+            rewind = self.extras.get("resume_tool_cycle")
+            if method == "resume" and not self.tool_safe() and rewind is not None and self.running is not None:
+                # paused with the tool in the hole (a robot safety stop mid-cycle): out first, arm still
+                try:
+                    note = await rewind(self._context(), self.running)
+                except Exception as exc:  # noqa: BLE001 — the operator is told; the job stays paused
+                    raise Refused(method, leaf, allowed, f"the tool could not be taken out of the hole before "
+                                  f"resuming: {exc}; `cellctl abort`, then `cellctl unwind`") from None
+                self.log.info("resume with the tool in the hole", what=note)
         elif method == "reset":
             # bring the devices back first (reconnect, clear unit faults whose cause is gone): "accepted"
             # only for a reset that can succeed, otherwise the refusal says what is still wrong

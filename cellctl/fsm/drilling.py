@@ -30,7 +30,7 @@ from cellctl.fsm.drill_job import PLACED, PlannedHole, hole_steps, holes_from_mo
 from cellctl.fsm.steps import HomeStep, StepBehaviour, StepKinds
 from cellctl.foundation.geometry import invert
 
-__all__ = ["DRILL_STEPS", "unwind_tool", "ScanStep", "PlanStep", "ApproachStep", "AlignStep", "InsertStep",
+__all__ = ["DRILL_STEPS", "unwind_tool", "resume_tool_cycle", "ScanStep", "PlanStep", "ApproachStep", "AlignStep", "InsertStep",
            "ClampStep", "DrillStep", "ReleaseStep", "ExtractStep", "RotateStep", "RetractStep", "ReturnHomeStep"]
 
 
@@ -712,3 +712,39 @@ async def unwind_tool(ctx: Any, why: str) -> None:
     if st is not None and st.position_m > 0.0003:
         await mandrel.retract()
     ctx.log.info("tool made safe", why=why)
+
+
+#: the tool part of one nutplate hole's cycle (INSERT … EXTRACT): where a resume with the tool in the hole
+#: restarts or goes on
+_TOOL_KINDS = ("insert", "clamp", "drill", "release", "extract")
+
+
+async def resume_tool_cycle(ctx: Any, running: Any) -> str:
+    """Before a paused job resumes with the tool in the hole — a robot safety stop came while the tool was
+    in it, the only way the job can be held there (an operator pause waits for a safe point) — take the
+    tool out with the arm still (:func:`unwind_tool`), then set the cursor: back to the nutplate hole's
+    INSERT when it was not drilled yet (the insertion and the clamping are redone: the arm has not moved,
+    the interlock held it), or past its EXTRACT when it was drilled or its drilling was interrupted (that
+    hole is ``needs_inspection`` and is never drilled again).  Returns what was done, for the operator."""
+    await unwind_tool(ctx, "resume with the tool in the hole")
+    steps, i = running.steps, running.cursor
+    if i >= len(steps) or steps[i].kind not in _TOOL_KINDS:
+        return "tool taken out of the hole; the job goes on at its interrupted step"
+    cur = steps[i]
+    first = i
+    while first > 0 and steps[first - 1].kind in _TOOL_KINDS[:_TOOL_KINDS.index(steps[first].kind)] \
+            and steps[first - 1].hole == cur.hole and getattr(steps[first - 1], "side", None) == getattr(cur, "side", None):
+        first -= 1
+    last = i
+    while last + 1 < len(steps) and steps[last + 1].kind in _TOOL_KINDS[_TOOL_KINDS.index(steps[last].kind) + 1:] \
+            and steps[last + 1].hole == cur.hole:
+        last += 1
+    journal, spec = ctx.extras["journal"], running.spec
+    row = journal.hole(spec.workpiece, cur.hole, cur.side) if getattr(cur, "side", None) is not None else None
+    if row is not None and row["state"] in ("drilled", "needs_inspection", "skipped"):
+        running.cursor = last + 1
+        return (f"tool taken out of the hole; nutplate hole {cur.hole}{cur.side:+d} is {row['state']}: the job goes on "
+                f"after its extraction (step {last + 1})")
+    running.cursor = first
+    return (f"tool taken out of the hole; nutplate hole {cur.hole}{cur.side:+d} not drilled yet: its insertion is "
+            f"redone (step {first})")

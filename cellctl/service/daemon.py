@@ -202,7 +202,7 @@ def cell_logic(cfg: CellConfig, arm: Any, tools: dict[str, Any]) -> dict[str, An
     the drivers: the arm refuses motion and the drill its spindle when the mandrel's state forbids it."""
     from cellctl.drivers.interlock import ToolInterlock
     from cellctl.fsm.drill_job import plan_drill_job
-    from cellctl.fsm.drilling import DRILL_STEPS, unwind_tool
+    from cellctl.fsm.drilling import DRILL_STEPS, resume_tool_cycle, unwind_tool
     from cellctl.fsm.steps import MOTION_STEPS
 
     interlock = None
@@ -213,7 +213,8 @@ def cell_logic(cfg: CellConfig, arm: Any, tools: dict[str, Any]) -> dict[str, An
         if "drill" in tools:
             getattr(tools["drill"], "driver", tools["drill"]).interlock = interlock
     return {"step_kinds": MOTION_STEPS.merged(DRILL_STEPS), "job_planners": {"drill": plan_drill_job},
-            "extras": {"process": cfg.process, "hand_eye": cfg.hand_eye, "cell": cfg, "unwind_tool": unwind_tool},
+            "extras": {"process": cfg.process, "hand_eye": cfg.hand_eye, "cell": cfg, "unwind_tool": unwind_tool,
+                       "resume_tool_cycle": resume_tool_cycle},
             "interlock": interlock}
 
 

@@ -13,12 +13,16 @@ reads as the cell's policy:
 * a device that faults or goes silent → ``fault``, the job ``failed``; the step's safe exit runs; the tool
   is taken out of the hole automatically when the mandrel unit can still be commanded, else the operator
   unwinds it (``cellctl unwind``) once the unit is back;
-* a robot protective or emergency stop → the job ``paused`` (the controller stopped the arm; the tool
-  steps' units are stopped too); the way back is the pendant, then ``resume``;
+* a robot protective or emergency stop → the job ``paused`` (the controller stopped the arm; a drill cycle
+  under way is stopped and backed out); the way back is the pendant, then ``resume``, which first takes a
+  tool left in the hole out (the arm still) and restarts that nutplate hole's cycle at INSERT — or goes
+  on after its EXTRACT when the hole was drilled or its drilling interrupted;
 * an operator pause or stop is taken at the next safe point (never with the tool in the hole), an abort
   at once;
-* a daemon killed or stopped by the host → after the restart the job is ``interrupted``; a hole that was
-  being drilled is ``needs_inspection`` and is never drilled again on its own;
+* a daemon stopped by the host (SIGTERM) aborts the job and makes the tool safe before it exits; one killed
+  (SIGKILL, a power loss) leaves the job ``interrupted`` after the restart, the tool where it was (the
+  operator unwinds it); a hole that was being drilled is ``needs_inspection`` and never drilled again on
+  its own;
 * wherever drilling was under way when the job was left, the hole is ``needs_inspection``.
 """
 
@@ -154,13 +158,19 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
                                    "finishes to the next safe point",))
         return Expected(("paused",), "paused", "drilled" if drilling else None, True, "resume",
                         completes=True, notes=("held at the next safe point (tool out)",))
-    if k == "safety_stop":
-        return Expected(("paused",), "paused", hole_after_fault, True,
-                        "the pendant (release, power on, unlock), then resume", completes=True)
+    if k == "safety_stop":  # the tool stays in the hole while paused; resume takes it out first
+        return Expected(("paused",), "paused", hole_after_fault, not engaged,
+                        "the pendant (release, power on, unlock), then resume" + (
+                            ": the tool is taken out first, then the nutplate hole's INSERT is redone (or, "
+                            "drilled or needs_inspection, the job goes on after its EXTRACT)" if engaged else ""),
+                        completes=True)
     if k == "host":
         if fault.name == "host.loop_stall":
             return Expected(("*",), "completed", "drilled" if drilling else None, True, "none: rides through",
                             completes=True, notes=("the devices' watchdogs outlast 500 ms (LOADED_HOST)",))
+        if fault.name == "host.sigterm":  # the daemon's shutdown: an abort ("daemon shutting down"), made safe
+            return Expected(("idle",), "aborted", hole_after_fault, True, "restart (the service manager)",
+                            notes=("the shutdown aborts the job and takes the tool out before it exits",))
         return Expected(("idle", "fault"), "interrupted", hole_after_fault, not engaged,
                         "restart; reset if the devices faulted; unwind if the tool was in the hole")
     if k == "process":
@@ -189,11 +199,10 @@ def cells(with_camera: bool = False) -> list[tuple[State, Fault, Expected | NotA
 
 #: the fixed sample ``make test`` runs (tests/faults/test_matrix.py); bench/faults.py runs every cell
 CI_SAMPLE: tuple[tuple[str, str], ...] = (
-    ("drilling.feeding", "drill.stall"),
-    ("drilling.feeding", "host.sigkill"),
-    ("clamping", "mandrel.emcy"),
-    ("approaching", "arm.protective_stop"),
-    ("inserting", "operator.abort"),
+    ("drilling.feeding", "drill.stall"),  # a device fault with the spindle in the material
+    ("drilling.feeding", "host.sigkill"),  # a crash mid-drill, the restart, the operator's unwind
+    ("clamping", "mandrel.emcy"),  # the mandrel unit itself faulted with the tool in the hole
+    ("drilling.feeding", "arm.protective_stop"),  # a robot safety stop mid-drill: paused, the pendant, resume
 )
 
 

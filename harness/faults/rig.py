@@ -15,7 +15,7 @@ from typing import Any
 
 import yaml
 
-from harness.demo import LOADED_HOST, DaemonProcess, DrillCell, _merge, free_port, host_overrides
+from harness.demo import DaemonProcess, DrillCell, _merge, free_port, host_overrides
 from harness.faults.truth import TruthRecorder
 
 __all__ = ["FaultRig", "StateWatch", "RigBroken"]
@@ -80,8 +80,10 @@ class FaultRig:
         tmp.mkdir(parents=True, exist_ok=True)
         self.with_camera = with_camera
         ov = host_overrides(with_camera)
-        # the watchdogs of the cell as configured (config/cell.yaml), loosened only as far as a loaded shared
-        # host needs (harness.demo.LOADED_HOST); the drill unit's own comm watchdog stays the cell's value
+        # the watchdogs loosened as far as a loaded shared host needs (harness.demo.LOADED_HOST), except the
+        # drill unit's own comm watchdog — what stops the spindle when the daemon dies: 2 s here (8 s in
+        # LOADED_HOST, 0.5 s in config/cell.yaml), above the 500 ms host stall the matrix injects
+        _merge(ov, {"drill": {"comm_timeout_ms": 2000}})
         _merge(ov, overrides or {})
         self.cell = DrillCell(tmp, host=free_loopback_host(), can_port=free_port(), overrides=ov,
                               with_camera=with_camera)

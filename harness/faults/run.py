@@ -24,10 +24,12 @@ __all__ = ["CellResult", "run_cell", "matrix_job", "INJECT", "CLEAR"]
 REPO = Path(__file__).resolve().parents[2]
 
 
-def matrix_job(workpiece: str) -> dict[str, Any]:
-    """The job of every cell: ``config/jobs/drill-plate.yaml`` on one reference hole (both nutplate
-    holes), on a workpiece of its own (so that each cell starts with an undrilled journal)."""
-    job = yaml.safe_load((REPO / "config" / "jobs" / "drill-plate.yaml").read_text())
+def matrix_job(workpiece: str, vision: bool = False) -> dict[str, Any]:
+    """The job of every cell: ``config/jobs/drill-plate.yaml`` (``drill-plate-vision.yaml`` on the rig with
+    the camera: the scan and IBVS) on one reference hole (both nutplate holes), on a workpiece of its own
+    (so that each cell starts with an undrilled journal)."""
+    name = "drill-plate-vision.yaml" if vision else "drill-plate.yaml"
+    job = yaml.safe_load((REPO / "config" / "jobs" / name).read_text())
     job["name"] = f"fault matrix: {workpiece}"
     job["workpiece"] = workpiece
     job["holes"] = [1]
@@ -218,10 +220,33 @@ def run_cell(rig: FaultRig, state: State, fault: Fault, exp: Expected | NotAppli
         res.why_not = exp.why
         return res
     t_cell = time.monotonic()
+    try:
+        _run(rig, state, fault, exp, index, res, t_cell, resume, reach_timeout)
+    except RigBroken:
+        raise
+    except Exception as exc:  # noqa: BLE001 — the cell failed; the rig is brought back for the next one
+        res.failures.append(f"{type(exc).__name__}: {exc}")
+        try:
+            res.notes.append(f"robot messages: {rig.ur('state').get('messages', [])[-5:]}")
+        except Exception:  # noqa: BLE001
+            pass
+        rig.clear_all_hooks()
+        try:
+            rig.clear_robot_stops()
+        except Exception as e2:  # noqa: BLE001
+            res.notes.append(f"pendant: {e2}")
+        res.way_back += rig.back_to_idle()
+    res.passed = not res.failures
+    res.duration_s = round(time.monotonic() - t_cell, 1)
+    return res
+
+
+def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, res: CellResult, t_cell: float,
+         resume: bool, reach_timeout: float) -> None:
     res.way_back += rig.back_to_idle()
     rig.clear_all_hooks()
     workpiece = f"fm-{index:03d}"
-    job = matrix_job(workpiece)
+    job = matrix_job(workpiece, vision=rig.with_camera)
     gt0 = len(rig.drill("drilled"))
     since = time.monotonic()
     start = rig.call("start", {"job": job, "source": f"fault matrix cell {index}"})
@@ -255,9 +280,9 @@ def run_cell(rig: FaultRig, state: State, fault: Fault, exp: Expected | NotAppli
         if tool in (None, "free") or not exp.tool_auto_unwound:
             break
         time.sleep(0.1)
+    res.notes.append(f"tool after the fault: {tool}")
     if exp.tool_auto_unwound and tool not in (None, "free"):
         res.failures.append(f"the tool was left {tool} (expected it taken out of the hole automatically)")
-    res.safe = rig.truth.time_to_safe(t_fault, t_fault + 10.0)
     rec = rig.call("job", {"id": job_id})
     res.job_status = rec["status"]
     rows = {(h["ref"], h["side"]): h for h in rig.call("holes", {"workpiece": workpiece})["holes"]}
@@ -306,7 +331,18 @@ def run_cell(rig: FaultRig, state: State, fault: Fault, exp: Expected | NotAppli
 
     # -- restart the job where it was left: the next undrilled hole is the one drilled ------------------
     if resume and not exp.completes:
-        for h in rig.call("holes", {"workpiece": workpiece})["holes"]:
+        waiting = [h for h in rig.call("holes", {"workpiece": workpiece})["holes"] if h["state"] == "needs_inspection"]
+        if waiting:  # the next job on this workpiece waits for the operator's decision on that hole
+            from cellctl.operator.client import RpcError
+
+            try:
+                rig.call("start", {"job": job, "source": f"fault matrix cell {index}, before the decision"})
+                res.failures.append(f"a job started with hole #{waiting[0]['id']} needing inspection")
+                _wait_idle_after_job(rig, 240.0)
+            except RpcError as exc:
+                if f"hole #{waiting[0]['id']}" not in str(exc):
+                    res.failures.append(f"start refused without naming hole #{waiting[0]['id']}: {exc}")
+        for h in waiting:
             if h["state"] == "needs_inspection":
                 rig.call("hole", {"action": "inspect", "id": h["id"],
                                   "reason": "fault matrix: inspected, accepted"})
@@ -335,10 +371,10 @@ def run_cell(rig: FaultRig, state: State, fault: Fault, exp: Expected | NotAppli
         if st == "drilled" and res.drilled.get(f"1{name}", 0) == 0 and not any(
                 w.startswith("hole inspect") for w in res.way_back):
             res.failures.append(f"nutplate hole 1{name} is 'drilled' in the journal but was never drilled")
+    res.safe = rig.truth.time_to_safe(t_fault, t_fault + 30.0)  # the way back took longer than that
     res.failures += rig.truth.violations(t_cell, time.monotonic())
-    res.passed = not res.failures
-    res.duration_s = round(time.monotonic() - t_cell, 1)
-    return res
+    if res.failures:
+        res.notes.append(f"robot messages: {rig.ur('state').get('messages', [])[-5:]}")
 
 
 def _states():
