@@ -16,13 +16,14 @@ import json
 import statistics
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from harness.faults.matrix import FAULTS, STATES, NotApplicable, cells  # noqa: E402
+from harness.faults.matrix import BOUNDARIES, FAULTS, STATES, NotApplicable, cells  # noqa: E402
 from harness.faults.rig import FaultRig, RigBroken  # noqa: E402
 from harness.faults.run import CellResult, run_cell  # noqa: E402
 
@@ -38,7 +39,7 @@ def _pct(xs: list[float], q: float) -> float:
 
 def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
     by = {(r.state, r.fault): r for r in results}
-    states = [s.name for s in STATES if any(r.state == s.name for r in results)]
+    states = [s.name for s in STATES + BOUNDARIES if any(r.state == s.name for r in results)]
     faults = [f.name for f in FAULTS if any(r.fault == f.name for r in results)]
     run = [r for r in results if r.applicable]
     passed = [r for r in run if r.passed]
@@ -47,7 +48,7 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
              "cycle, on the fake cell (every noise of `config/sim/cell.yaml` on; the daemon with the loaded-host",
              "watchdogs of `harness.demo.LOADED_HOST`), scored with the fakes' ground truth, which the daemon never",
              "sees. The expected outcomes are the table `harness.faults.matrix.expected`.", "",
-             f"Run: {meta['when']}, {meta['duration_min']:.1f} min, load {meta['load']}; "
+             f"Run: {meta['when']}; {meta['duration_min']:.1f} min in all, load {meta['load']}; "
              f"{len(run)} cells run, **{len(passed)} passed**, {len(results) - len(run)} not applicable.", "",
              "Legend: ✓ passed, ✗ failed (the failures are listed below), · not applicable (why below).", "",
              "| state | " + " | ".join(f"`{f}`" for f in faults) + " |",
@@ -102,7 +103,23 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
             lines.append(f"- `{r.state}` × `{r.fault}`: " + "; ".join(r.failures))
     if all(r.passed for r in run):
         lines.append("none")
-    lines += ["", "## Not applicable", ""]
+    lines += ["", "## What the fakes cannot show", "",
+              "- the real emergency-stop circuit: on a cell it also cuts the end effector's power; the fake UR "
+              "stops the arm only, so the drill and mandrel units keep their state (resume then takes the tool "
+              "out with them);",
+              "- a real full disk (ENOSPC): the fault is the daemon's file-size limit (RLIMIT_FSIZE, EFBIG), which "
+              "SQLite sees the same way, but the log and every other file of the process are limited with it;",
+              "- a host stall of the event loop alone: SIGSTOP stops the whole daemon process (its threads too), "
+              "not only the loop; the arm's servo worker is a separate process and goes on;",
+              "- a power loss of the whole cell (every device rebooting with the daemon): each fault is one "
+              "device or the host at a time;",
+              "- CAN bus-off and error frames: the mandrel is reached through socketcand over TCP, so a lost link "
+              "is a closed connection, not a bus error;",
+              "- the real UR controller's reboot (boot time, what it keeps): the fake refuses connections for 3 s "
+              "and comes back as at its start;",
+              "- the DAVIS346 on USB: the camera fake is the DV network stream (hang, flood, garbage, a dark "
+              "scene); a USB disconnect is not modelled.",
+              "", "## Not applicable", ""]
     seen = set()
     for r in results:
         if not r.applicable and (r.fault, r.why_not) not in seen:
@@ -111,12 +128,50 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+def _commit() -> str:
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"], capture_output=True,
+                             text=True, timeout=10)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _table_from(a: argparse.Namespace) -> int:
+    """docs/faults.md from parts of the matrix run separately (each part's run is listed)."""
+    cellmap: dict[tuple[str, str], CellResult] = {}
+    metas = []
+    for path in a.table_from:
+        doc = json.loads(Path(path).read_text())
+        if isinstance(doc, list):  # a results file without its run's description
+            doc = {"meta": {"when": f"{path} (not described)", "cells": len(doc), "duration_min": 0.0,
+                            "load": "?", "commit": "?"}, "results": doc}
+        metas.append(doc["meta"])
+        for d in doc["results"]:
+            cellmap[(d["state"], d["fault"])] = CellResult(**d)
+    order = {(s.name, f.name): i for i, (s, f, _) in enumerate(cells(True))}
+    results = sorted(cellmap.values(), key=lambda r: order.get((r.state, r.fault), 1 << 30))
+    meta = {"when": "; ".join(f"{m['when']} ({m['cells']} cells, {m['duration_min']:.0f} min, load {m['load']}, "
+                               f"{'camera rig' if m.get('camera') else 'nominal rig'}, {m.get('commit')})" for m in metas),
+            "duration_min": sum(m["duration_min"] for m in metas), "load": "see each part"}
+    write_table(results, Path(a.out or REPO / "docs" / "faults.md"), meta)
+    print(f"{sum(r.passed for r in results)}/{sum(r.applicable for r in results)} cells passed; table in "
+          f"{a.out or REPO / 'docs' / 'faults.md'}")
+    return 0 if all(r.passed for r in results if r.applicable) else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python bench/faults.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--states", nargs="*")
     ap.add_argument("--faults", nargs="*")
     ap.add_argument("--camera", action="store_true", help="the camera's states and faults (vision job; slow)")
+    ap.add_argument("--rigs", type=int, default=1, help="fake cells run side by side (each its own daemon)")
     ap.add_argument("--no-resume", action="store_true", help="do not start the job again after a fault")
+    ap.add_argument("--table-from", nargs="*", metavar="JSON",
+                    help="write the table from these results files (parts of the matrix; a later file's cell "
+                         "replaces an earlier one's) instead of running cells")
     ap.add_argument("--out", help="the table (default: docs/faults.md for the whole matrix, else a temp file)")
     ap.add_argument("--json", help="the raw results (default: beside the table, .json)")
     a = ap.parse_args(argv)
@@ -127,6 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.json is None:
         a.json = str(REPO / "bench" / "out" / "faults.json") if whole else str(Path(a.out).with_suffix(".json"))
         Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+    if a.table_from:
+        return _table_from(a)
     todo = [(s, f, e) for s, f, e in cells(a.camera) if _pick(s.name, a.states) and _pick(f.name, a.faults)]
     import os
     import signal
@@ -139,33 +196,63 @@ def main(argv: list[str] | None = None) -> int:
     load0 = os.getloadavg()[0]
     results: list[CellResult] = []
     tmp = Path(tempfile.mkdtemp(prefix="cellctl-faults-"))
-    rig = None
-    n_rigs = 0
-    try:
-        for i, (s, f, e) in enumerate(todo):
-            if isinstance(e, NotApplicable):
-                results.append(run_cell(None, s, f, e, i))  # type: ignore[arg-type]
-                continue
-            if rig is None:
-                n_rigs += 1
-                rig = FaultRig(tmp / f"rig-{n_rigs}", with_camera=a.camera)
-            try:
-                r = run_cell(rig, s, f, e, i, resume=not a.no_resume)
-            except (RigBroken, RuntimeError) as exc:
-                r = CellResult(s.name, f.name, True, failures=[f"{type(exc).__name__}: {exc}"])
+    lock = threading.Lock()
+    rigs_made = [0]
+    stop = threading.Event()
+
+    def worker(k: int, share: list[tuple[int, object, object, object]]) -> None:
+        """One rig (rebuilt when a cell cannot bring it back) running its share of the cells in order."""
+        rig = None
+        try:
+            for i, s, f, e in share:
+                if stop.is_set():
+                    return
+                if isinstance(e, NotApplicable):
+                    r = run_cell(None, s, f, e, i)  # type: ignore[arg-type]
+                else:
+                    if rig is None:
+                        with lock:
+                            rigs_made[0] += 1
+                            n = rigs_made[0]
+                        rig = FaultRig(tmp / f"rig-{n}", with_camera=a.camera)
+                    try:
+                        r = run_cell(rig, s, f, e, i, resume=not a.no_resume)
+                    except (RigBroken, RuntimeError) as exc:
+                        r = CellResult(s.name, f.name, True, failures=[f"{type(exc).__name__}: {exc}"])
+                        rig.close()
+                        rig = None
+                with lock:
+                    results.append(r)
+                    if r.applicable:
+                        print(f"[{len(results)}/{len(todo)}] rig {k} {s.name:<22} {f.name:<24} "
+                              f"{'PASS' if r.passed else 'FAIL'} settled={r.settled} job={r.job_status} "
+                              f"hole={r.hole_state} safe={r.safe.get('safe_s')} resumed={r.resumed} "
+                              f"{r.duration_s:.0f}s " + ("; ".join(r.failures) if r.failures else ""), flush=True)
+        finally:
+            if rig is not None:
                 rig.close()
-                rig = None
-            results.append(r)
-            print(f"[{len(results)}/{len(todo)}] {s.name:<22} {f.name:<24} {'PASS' if r.passed else 'FAIL'} "
-                  f"settled={r.settled} job={r.job_status} hole={r.hole_state} safe={r.safe.get('safe_s')} "
-                  f"resumed={r.resumed} {r.duration_s:.0f}s " + ("; ".join(r.failures) if r.failures else ""),
-                  flush=True)
+
+    indexed = [(i, s, f, e) for i, (s, f, e) in enumerate(todo)]
+    shares = [indexed[k::a.rigs] for k in range(a.rigs)]
+    threads = [threading.Thread(target=worker, args=(k, sh), daemon=True) for k, sh in enumerate(shares)]
+    try:
+        for th in threads:
+            th.start()
+        while any(th.is_alive() for th in threads):
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        stop.set()
+        print("interrupted: stopping the rigs after their current cell", flush=True)
+        for th in threads:
+            th.join(300)
     finally:
-        if rig is not None:
-            rig.close()
-        Path(a.json).write_text(json.dumps([r.as_dict() for r in results], indent=1, default=str))
+        order = {i: k for k, (i, *_rest) in enumerate(indexed)}
+        results.sort(key=lambda r: next((order[i] for i, s, f, _ in indexed if s.name == r.state and f.name == r.fault), 0))
         meta = {"when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "duration_min": (time.monotonic() - t0) / 60,
-                "load": f"{load0:.1f}–{os.getloadavg()[0]:.1f}"}
+                "load": f"{load0:.1f}–{os.getloadavg()[0]:.1f}", "rigs": rigs_made[0], "parallel": a.rigs,
+                "camera": a.camera, "cells": len(results), "commit": _commit()}
+        Path(a.json).write_text(json.dumps({"meta": meta, "results": [r.as_dict() for r in results]}, indent=1,
+                                           default=str))
         write_table(results, Path(a.out), meta)
         print(f"{sum(r.passed for r in results)}/{sum(r.applicable for r in results)} cells passed; "
               f"{(time.monotonic() - t0) / 60:.1f} min; table in {a.out}")

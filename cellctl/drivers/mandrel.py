@@ -388,13 +388,15 @@ class CanopenMandrel:
                 pass
 
     async def _wait(self, pred: Callable[[MandrelStatus], bool], timeout: float, what: str,
-                    faults: bool = True) -> MandrelStatus:
+                    faults: bool = True, since: float | None = None) -> MandrelStatus:
+        """The first status (TPDO) that satisfies ``pred`` — received at or after ``since`` when given, so
+        that a status sent before a command is not taken for its answer."""
         deadline = time.monotonic() + timeout
         while True:
             if faults and self._fault is not None:
                 raise MandrelFault(self._fault, self._fault_code)
             st = self.status()
-            if st is not None and pred(st):
+            if st is not None and (since is None or st.host_time >= since) and pred(st):
                 return st
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -420,18 +422,16 @@ class CanopenMandrel:
     async def _enable_operation(self) -> None:
         """402 state machine: (fault reset) → shutdown → switch on → enable operation, each confirmed by TPDO."""
         t = 1.0
-        st = await self._wait(lambda s: True, t, "statusword", faults=False)
+        st = await self._wait(lambda s: True, t, "statusword", faults=False, since=time.monotonic())
         if st.state.startswith("FAULT"):
             await self._sdo_write(0x6040, 0x80)
-            st = await self._wait(lambda s: not s.state.startswith("FAULT"), t, "fault reset", faults=False)
+            st = await self._wait(lambda s: not s.state.startswith("FAULT"), t, "fault reset", faults=False,
+                                  since=time.monotonic())
         if st.state == "OPERATION ENABLED":
             return
-        await self._sdo_write(0x6040, 0x06)
-        await self._wait(lambda s: s.state == "READY TO SWITCH ON", t, "READY TO SWITCH ON", faults=False)
-        await self._sdo_write(0x6040, 0x07)
-        await self._wait(lambda s: s.state == "SWITCHED ON", t, "SWITCHED ON", faults=False)
-        await self._sdo_write(0x6040, 0x0F)
-        await self._wait(lambda s: s.state == "OPERATION ENABLED", t, "OPERATION ENABLED", faults=False)
+        for word, state in ((0x06, "READY TO SWITCH ON"), (0x07, "SWITCHED ON"), (0x0F, "OPERATION ENABLED")):
+            await self._sdo_write(0x6040, word)
+            await self._wait(lambda s, want=state: s.state == want, t, state, faults=False, since=time.monotonic())
 
     async def reset_fault(self) -> None:
         """Fault reset (controlword bit 7) and back to OPERATION ENABLED; a link fault needs the heartbeat back."""
@@ -442,9 +442,12 @@ class CanopenMandrel:
             raise MandrelFault(f"{self.name}: cannot reset: still no heartbeat from the node")
         await self._sdo_write(0x6040, 0x00)
         await self._sdo_write(0x6040, 0x80)
+        written = time.monotonic()
         self._fault, self._fault_code, self._link_fault, self.health.fault = None, 0, False, None
         self._below_since = None
-        await self._wait(lambda s: not s.state.startswith("FAULT"), 1.0, "fault cleared", faults=False)
+        # decided on a status sent after the reset: the last one before it may still say OPERATION ENABLED
+        # while the drive is disabled (seen by the fault matrix after a lost clamp and after an EMCY)
+        await self._wait(lambda s: not s.state.startswith("FAULT"), 1.0, "fault cleared", faults=False, since=written)
         await self._enable_operation()
         self.health.connected = True
 

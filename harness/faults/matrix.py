@@ -63,6 +63,11 @@ STATES: tuple[State, ...] = (
     State("paused", "paused", None, doc="the job held by the operator at a safe point"),
 )
 
+#: the operator's commands also at each state's boundary: the moment the daemon announces the state
+BOUNDARIES: tuple[State, ...] = tuple(
+    State(f"{s.leaf}@entry", s.leaf, None, engaged=s.engaged, camera=s.camera, doc=f"the moment {s.leaf} is entered")
+    for s in STATES if s.name not in ("paused", "drilling.feeding", "drilling.breakthrough", "drilling.feed_back"))
+
 ENGAGED = tuple(s.name for s in STATES if s.engaged)
 DRILLING = tuple(s.name for s in STATES if s.leaf == "drilling")
 
@@ -90,7 +95,7 @@ FAULTS: tuple[Fault, ...] = (
     Fault("camera.tracker_lost", "process", "camera", "the scene goes dark: events without the plate's edges"),
     Fault("drill.stall", "device", "drill", "the spindle seizes (over-current trip)", _SPINDLE,
           "the spindle is not turning: a stall needs it turning"),
-    Fault("drill.overcurrent", "device", "drill", "a worn drill: current × 3 (over-current trip)", _SPINDLE,
+    Fault("drill.overcurrent", "device", "drill", "a blunt drill: cutting torque × 18 (over-current trip)", _SPINDLE,
           "the spindle is not turning"),
     Fault("drill.comm_timeout", "device", "drill", "the unit stops answering Modbus (it hangs)"),
     Fault("drill.link_lost", "device", "drill", "the RS-485 link is cut"),
@@ -138,7 +143,7 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
                              "ALIGN (camera faults run on the vision rig's camera states)")
     if fault.applies is not None and state.name not in fault.applies:
         return NotApplicable(fault.why_not)
-    drilling = state.leaf == "drilling"
+    drilling = state.leaf == "drilling" and not state.name.endswith("@entry")  # at entry: maybe not begun
     hole_after_fault = "needs_inspection" if drilling else None
     engaged = state.engaged
     if state.name == "paused":
@@ -180,18 +185,23 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
         # camera flood / tracker lost: the perception's own reaction (drop, reacquire or fail the step)
         return Expected(("*",), "completed|failed", None, True, "reset if the step failed")
     # a device fault
-    mandrel_down = fault.device == "mandrel" and fault.name != "mandrel.jam"
+    # the mandrel unit itself faulted (a jam, an EMCY, its link or heartbeat gone): nothing takes the tool out
+    # of the hole on its own — the operator unwinds it once the unit is back (reset)
+    mandrel_down = fault.device == "mandrel"
     return Expected(("fault",), "failed", hole_after_fault, not (engaged and mandrel_down),
                     "clear the cause, reset" + ("; unwind once the unit is back" if engaged and mandrel_down else ""))
 
 
 def cells(with_camera: bool = False) -> list[tuple[State, Fault, Expected | NotApplicable]]:
+    """Every cell: each fault in each state, and the operator's commands at each state's boundary too."""
     out = []
-    for s in STATES:
+    for s in STATES + BOUNDARIES:
         if s.camera and not with_camera:
             continue
         for f in FAULTS:
             if f.device == "camera" and not with_camera:
+                continue
+            if s in BOUNDARIES and f.kind != "operator":
                 continue
             out.append((s, f, expected(s, f)))
     return out
@@ -207,6 +217,6 @@ CI_SAMPLE: tuple[tuple[str, str], ...] = (
 
 
 def find(state: str, fault: str) -> tuple[State, Fault, Expected | NotApplicable]:
-    s = next(x for x in STATES if x.name == state)
+    s = next(x for x in STATES + BOUNDARIES if x.name == state)
     f = next(x for x in FAULTS if x.name == fault)
     return s, f, expected(s, f)

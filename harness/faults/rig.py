@@ -81,9 +81,9 @@ class FaultRig:
         self.with_camera = with_camera
         ov = host_overrides(with_camera)
         # the watchdogs loosened as far as a loaded shared host needs (harness.demo.LOADED_HOST), except the
-        # drill unit's own comm watchdog — what stops the spindle when the daemon dies: 2 s here (8 s in
+        # drill unit's own comm watchdog — what stops the spindle when the daemon dies: 3 s here (8 s in
         # LOADED_HOST, 0.5 s in config/cell.yaml), above the 500 ms host stall the matrix injects
-        _merge(ov, {"drill": {"comm_timeout_ms": 2000}})
+        _merge(ov, {"drill": {"comm_timeout_ms": 3000}})
         _merge(ov, overrides or {})
         self.cell = DrillCell(tmp, host=free_loopback_host(), can_port=free_port(), overrides=ov,
                               with_camera=with_camera)
@@ -237,13 +237,22 @@ class FaultRig:
 
         done: list[str] = []
         deadline = time.monotonic() + timeout
+        settled_since: float | None = None
         self.ensure_daemon()
         while time.monotonic() < deadline:
             st = self.status()
             leaf = st["state"]
             tool = (st.get("interlock") or {}).get("tool")
             if leaf == "idle" and tool in (None, "free"):
-                return done
+                # settled: still idle and free half a second later (a unit that latches its own fault just
+                # after the cause was cleared — the drill's comm watchdog — faults the cell again first)
+                if settled_since is None:
+                    settled_since = time.monotonic()
+                elif time.monotonic() - settled_since >= 0.5:
+                    return done
+                time.sleep(0.1)
+                continue
+            settled_since = None
             try:
                 if leaf == "paused":
                     self.call("abort", {"reason": "fault matrix: back to idle"})

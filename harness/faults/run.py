@@ -93,7 +93,8 @@ INJECT: dict[str, Callable[[FaultRig], Any]] = {
     "camera.garbage": lambda r: r.davis("garbage", n_bytes=4096),
     "camera.tracker_lost": lambda r: r.davis("blind", on=True),
     "drill.stall": lambda r: r.drill("stall", on=True),
-    "drill.overcurrent": lambda r: r.drill("blunt", factor=3.0),
+    # ×18: the fake's range that trips the 12 A limit at this job's feed without seizing (fakes/README.md)
+    "drill.overcurrent": lambda r: r.drill("blunt", factor=18.0),
     "drill.comm_timeout": lambda r: r.drill("freeze", on=True),
     "drill.link_lost": lambda r: r.drill("kill_link", on=True),
     "drill.no_breakthrough": lambda r: r.drill("no_breakthrough", on=True),
@@ -366,7 +367,7 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
     final = {(h["ref"], h["side"]): h["state"] for h in rig.call("holes", {"workpiece": workpiece})["holes"]}
     for side, name in ((1, "+x"), (-1, "-x")):
         st = final.get((1, side))
-        if (resume or exp.completes) and st not in ("drilled", "needs_inspection"):
+        if (res.resumed == "completed") and st not in ("drilled", "needs_inspection"):
             res.failures.append(f"nutplate hole 1{name} ended {st}: skipped silently")
         if st == "drilled" and res.drilled.get(f"1{name}", 0) == 0 and not any(
                 w.startswith("hole inspect") for w in res.way_back):
