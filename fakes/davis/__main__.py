@@ -1,4 +1,4 @@
-"""``python -m fakes.davis --world FILE [--ur-host HOST] [--port 7777]``: the simulated DAVIS346 on the DV stream.
+"""``python -m fakes.davis --world FILE [--ur-host HOST] [--port 7777] [--hooks SOCK]``: the simulated DAVIS346 on the DV stream.
 
 The camera sees the world's plate (``fakes.world.World.davis_scene``) from ``B_T_C = B_T_E · E_T_C``:
 ``B_T_E`` is the arm's true flange pose from the fake UR controller's truth stream (``--ur-host``), or,
@@ -11,6 +11,11 @@ ready, then serves until SIGTERM.  When the simulator is slower than real time (
 the camera skips ahead to the wall clock (a gap in the event timestamps, no events for the skipped
 camera time) and says so on stderr, with the time skipped.  Servoing on fresh events wants a short
 bound (``--max-lag-s 0.5``, e.g. in the world file's ``davis: args``).  Timestamps and poses stay consistent (camera time t shows the pose of t).
+
+Test hooks: JSON lines on the Unix socket ``--hooks`` (default: ``hooks.sock`` in a temporary directory of
+this process; ``fakes.hooks.HookClient``), its path is ``"hooks"`` in the ready line.  ``freeze(on)``,
+``drop()``, ``flood(rate_hz, duration_s)``, ``garbage(n_bytes)``, ``blind(on, rate_hz)``,
+``out_of_order(n)``, ``out_of_range(n)``, ``status()``, ``reset()`` — see :func:`hooks` and fakes/README.md.
 """
 
 from __future__ import annotations
@@ -18,13 +23,18 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import signal
 import sys
+import tempfile
 import threading
+import time
+from typing import Any, Callable
 
 import numpy as np
 
 from cellctl.perception.pose_history import PoseHistory
+from fakes.hooks import HookServer
 
 from .server import DvStreamServer, LiveSimulatorSource
 from .simulator import EventSimulator
@@ -59,6 +69,54 @@ def _follow(history: PoseHistory, host: str, port: int) -> None:
     threading.Thread(target=run, name="flange-stream", daemon=True).start()
 
 
+def hooks(server: DvStreamServer) -> dict[str, Callable[..., Any]]:
+    """The camera's fault hooks for the hook channel; each fault returns the monotonic time it took effect."""
+
+    def freeze(on: bool = True) -> float:
+        """The camera hangs: no packet goes out, every connection stays open (``on=False``: resume)."""
+        server.freeze(bool(on))
+        return time.monotonic()
+
+    def drop() -> float:
+        """Close every client connection (the reader sees the stream end; it may connect again)."""
+        server.drop_connections()
+        return time.monotonic()
+
+    def flood(rate_hz: float = 12e6, duration_s: float = 1.0) -> float:
+        """``rate_hz * duration_s`` uniform random events on top of the scene's, at up to ``rate_hz``."""
+        if not (rate_hz > 0 and duration_s > 0):
+            raise ValueError(f"flood: rate_hz and duration_s must be > 0, got {rate_hz!r}, {duration_s!r}")
+        server.flood(float(rate_hz), float(duration_s))
+        return time.monotonic()
+
+    def garbage(n_bytes: int = 4096) -> float:
+        """``n_bytes`` random bytes between two packets: the DV framing is lost."""
+        server.send_garbage(int(n_bytes))
+        return time.monotonic()
+
+    def blind(on: bool = True, rate_hz: float = 50_000.0) -> float:
+        """The scene goes dark (lens cover on / light off): background activity only, no plate edges."""
+        server.blind(bool(on), float(rate_hz))
+        return time.monotonic()
+
+    def out_of_order(n: int = 100) -> float:
+        server.send_out_of_order(int(n))
+        return time.monotonic()
+
+    def out_of_range(n: int = 100) -> float:
+        server.send_out_of_range(int(n))
+        return time.monotonic()
+
+    def status() -> dict:
+        return {**server.hook_status(), "now": time.monotonic()}
+
+    def reset() -> None:
+        """Every hook off (freeze, blind, flood, queued injections); counters stay."""
+        server.reset_hooks()
+
+    return {k: v for k, v in locals().items() if callable(v) and k != "server"}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m fakes.davis", description=__doc__)
     ap.add_argument("--world", required=True, help="world file (fakes/world.py), e.g. config/sim/cell.yaml")
@@ -66,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--host", default="127.0.0.1")
     ap.add_argument("--port", type=int, default=7777, help="DV stream port (config/cell.yaml camera.link.port)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--hooks", help="Unix socket of the test hooks (default: a path in a temporary directory)")
     ap.add_argument("--max-lag-s", type=float, default=8.0,
                     help="how far (s) the simulated camera may fall behind the wall clock before it skips "
                          "ahead (no events for the skipped time); 0: never skip, the lag grows without bound")
@@ -106,11 +165,25 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
+    own_dir = None if a.hooks else tempfile.mkdtemp(prefix="fake-davis-")
+    hooks_path = a.hooks or os.path.join(own_dir, "hooks.sock")
+    try:
+        hook_server = HookServer(hooks_path, hooks(server))
+    except OSError as exc:
+        print(f"fakes.davis: cannot listen for hooks on {hooks_path}: {exc}", file=sys.stderr)
+        return 2
     server.start()
+    hook_server.start()
     print(json.dumps({"host": server.host, "port": server.port, "camera": camera.name,
-                      "follows": a.ur_host or None}), flush=True)
+                      "follows": a.ur_host or None, "hooks": hooks_path}), flush=True)
     stop.wait()
+    hook_server.close()
     server.stop()
+    if own_dir is not None:
+        try:
+            os.rmdir(own_dir)
+        except OSError:
+            pass
     return 0
 
 

@@ -14,7 +14,9 @@ carrying the events whose camera time has come.  Events come from a :class:`Even
 Test hooks (thread-safe, effective at the next packet): :meth:`DvStreamServer.freeze` (stop sending,
 keep the connection), :meth:`drop_connections`, ``send_header=False`` (accept and never send the
 header: the reader's constructor hangs), :meth:`flood` (synthetic events at a given rate, e.g. 12 M/s),
-:meth:`send_garbage`, :meth:`send_out_of_order` and :meth:`send_out_of_range`.
+:meth:`send_garbage`, :meth:`send_out_of_order`, :meth:`send_out_of_range`, :meth:`blind` (the scene
+goes dark: background activity only) and :meth:`reset_hooks` (all of them off); :meth:`hook_status`
+reports them.  ``python -m fakes.davis`` serves them on a JSON-lines Unix socket (``fakes.hooks``).
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ class EventSource(Protocol):
     def events_until(self, elapsed_s: float) -> NDArray:
         """Events whose time (relative to the stream start) is before ``elapsed_s``, each once."""
 
+    # optional: ``camera_now_us`` (int), the camera time up to which ``events_until`` has delivered; the
+    # server's blind hook dates its background events by it (without it: the wall clock since the last event)
+
 
 class RecordingSource:
     """Replays ``events`` so that ``t0_us`` (default: the first timestamp) goes out at elapsed 0."""
@@ -53,8 +58,10 @@ class RecordingSource:
         self.ts = events["timestamp"]
         self.t0_us = int(self.ts[0]) if t0_us is None and len(events) else int(t0_us or 0)
         self._pos = 0
+        self.camera_now_us = self.t0_us
 
     def events_until(self, elapsed_s: float) -> NDArray:
+        self.camera_now_us = max(self.camera_now_us, self.t0_us + int(elapsed_s * 1e6))
         end = int(np.searchsorted(self.ts, self.t0_us + int(elapsed_s * 1e6), side="left"))
         out = self.events[self._pos:end]
         self._pos = max(end, self._pos)
@@ -118,6 +125,12 @@ class LiveSimulatorSource:
         self._logged_at: float | None = None
         self._skipped_since_log = 0.0
         self._pending = sim.advance(1e-4)  # loads the compiled kernels before the first client
+
+    @property
+    def camera_now_us(self) -> int:
+        """The camera time (µs, camera clock incl. its drift) the simulator has reached."""
+        ep = self.sim.camera_epoch_us
+        return ep + int(round(self.sim.t * 1e6 * (1.0 + 1e-6 * self.clock_drift_ppm)))
 
     def _skip(self, target: float) -> None:
         t_from = self.sim.t
@@ -191,6 +204,13 @@ class ServerStats:
     source_skipped_s: float = 0.0
     source_skips: int = 0
     flood_events: int = 0
+    # hooks: clients closed by drop_connections, bytes of garbage queued, injected packets sent, background
+    # events sent while blind and the source's events withheld meanwhile
+    clients_dropped: int = 0
+    garbage_bytes: int = 0
+    injected_packets: int = 0
+    blind_events: int = 0
+    blind_suppressed_events: int = 0
     error: str | None = None  # the sender thread died of this
     last_accept_monotonic: float | None = None
     per_client_events: list[int] = field(default_factory=list)
@@ -229,7 +249,9 @@ class DvStreamServer:
         self._stop = threading.Event()
         self._frozen = threading.Event()
         self._inject: list[bytes] = []
-        self._flood: tuple[float, float, int] | None = None  # rate, until (monotonic), seed
+        self._flood: tuple[float, int, float, int] | None = None  # rate, total, start (monotonic), seed
+        self._blind: tuple[float, int] | None = None  # background rate (events/s), seed
+        self._blind_t_us: int | None = None  # camera time the background events have reached
         self._threads: list[threading.Thread] = []
         self.start_monotonic: float | None = None  # host time of elapsed 0 (first client, or start)
         self.send_log: deque[tuple[int, float]] = deque(maxlen=200_000)  # (newest timestamp, sent at)
@@ -270,8 +292,43 @@ class DvStreamServer:
     def drop_connections(self) -> None:
         with self._lock:
             clients, self._clients = self._clients, []
+            self.stats.clients_dropped += len(clients)
         for c in clients:
             self._close(c)
+
+    def blind(self, on: bool = True, rate_hz: float = 50_000.0, seed: int = 11) -> None:
+        """The scene goes dark (a lens cover, the light off): the source's events are withheld and replaced by
+        the sensor's background activity alone — Poisson in time at ``rate_hz``, uniform over the pixels,
+        random polarity, dated by the source's camera clock — so the stream stays alive (no liveness fault)
+        but no edge of the plate or its holes is in it.  The default 50 k events/s is ≈ 0.56 Hz per pixel of
+        the 346 × 260 array, inside a real DAVIS346's dark background activity (0.1-5 Hz per pixel; the
+        simulator's shot-noise model caps at 5 Hz, 450 k events/s).  The source keeps running (its camera
+        time advances), so switching off resumes the scene's events where the camera is then."""
+        if on:
+            if not rate_hz >= 0:
+                raise ValueError(f"blind: rate_hz must be >= 0, got {rate_hz!r}")
+            self._blind_t_us = None
+            self._blind = (float(rate_hz), int(seed))
+        else:
+            self._blind = None
+
+    def reset_hooks(self) -> None:
+        """Every hook off: not frozen, not blind, no flood, nothing injected still queued."""
+        self._frozen.clear()
+        self._blind = None
+        self._flood = None
+        self._inject.clear()
+
+    def hook_status(self) -> dict:
+        """The hooks' state and the server's counters (:class:`ServerStats`), for the hook channel."""
+        from dataclasses import asdict
+
+        st = asdict(self.stats)
+        st.pop("per_client_events", None)
+        return {"frozen": self._frozen.is_set(), "blind": self._blind is not None,
+                "blind_rate_hz": self._blind[0] if self._blind else None, "flooding": self._flood is not None,
+                "queued_injects": len(self._inject), "clients": self.client_count,
+                "start_monotonic": self.start_monotonic, "last_timestamp_us": self._last_ts, **st}
 
     def flood(self, rate_hz: float = 12e6, duration_s: float = 1.0, seed: int = 7) -> None:
         """Send ``rate_hz * duration_s`` synthetic events at ``rate_hz`` (on top of the source).
@@ -282,6 +339,10 @@ class DvStreamServer:
         self._flood = (rate_hz, int(rate_hz * duration_s), time.monotonic(), seed)
 
     def send_garbage(self, n_bytes: int = 4096, seed: int = 3) -> None:
+        """``n_bytes`` random bytes on the wire (between two packets): the reader loses the framing."""
+        if not 0 < int(n_bytes) <= 1 << 24:
+            raise ValueError(f"send_garbage: n_bytes must be 1..16777216, got {n_bytes!r}")
+        self.stats.garbage_bytes += int(n_bytes)
         self._inject.append(np.random.default_rng(seed).integers(0, 256, n_bytes, dtype=np.uint8).tobytes())
 
     def send_out_of_order(self, n: int = 100, t_us: int | None = None) -> None:
@@ -338,7 +399,7 @@ class DvStreamServer:
                 self.stats.last_accept_monotonic = time.monotonic()
             self.first_client.set()
 
-    def _broadcast(self, data: bytes, n_events: int) -> None:
+    def _broadcast(self, data: bytes, n_events: int, injected: bool = False) -> None:
         with self._lock:
             clients = list(self._clients)
         for c in clients:
@@ -351,12 +412,45 @@ class DvStreamServer:
                     if c in self._clients:
                         self._clients.remove(c)
                 self._close(c)
+        if clients and injected:
+            self.stats.injected_packets += 1
         if clients:
             self.stats.packets_sent += 1
             self.stats.events_sent += n_events
             self.stats.bytes_sent += len(data)
             if n_events:
                 self.send_log.append((self._last_ts, time.monotonic()))
+
+    def _background(self, withheld: NDArray, cam_before: int | None, k: int) -> NDArray:
+        """Blind: the source's events (``withheld``) replaced by background activity over the same camera time
+        (from ``cam_before``, the source's camera time before this tick; at most 0.1 s of it per tick, so a
+        skip of the live source adds no background for the skipped time either)."""
+        blind = self._blind
+        if blind is None:
+            return withheld
+        rate, seed = blind
+        self.stats.blind_suppressed_events += len(withheld)
+        cam_now = getattr(self.source, "camera_now_us", None)
+        if self._blind_t_us is not None:
+            lo = self._blind_t_us
+        else:
+            lo = int(cam_before) if cam_before is not None else self._last_ts
+        lo = max(lo, self._last_ts)
+        if cam_now is None:  # a source without a camera clock: one packet interval per tick
+            cam_now = lo + int(self.packet_interval_s * 1e6)
+        hi = max(int(cam_now), lo)
+        lo = max(lo, hi - 100_000)
+        self._blind_t_us = hi
+        rng = np.random.default_rng([seed, k])
+        n = int(rng.poisson(rate * (hi - lo) / 1e6)) if hi > lo else 0
+        ev = np.zeros(n, dtype=EVENT_DTYPE)
+        if n:
+            ev["timestamp"] = np.sort(rng.integers(lo, hi, n, endpoint=True))
+            ev["x"] = rng.integers(0, self.resolution[0], n)
+            ev["y"] = rng.integers(0, self.resolution[1], n)
+            ev["polarity"] = rng.integers(0, 2, n)
+            self.stats.blind_events += n
+        return ev
 
     def _send_loop(self) -> None:
         try:
@@ -385,10 +479,13 @@ class DvStreamServer:
             if self._frozen.is_set():
                 continue
             while self._inject:
-                self._broadcast(self._inject.pop(0), 0)
+                self._broadcast(self._inject.pop(0), 0, injected=True)
             parts = []
             if self.source is not None:
+                cam_before = getattr(self.source, "camera_now_us", None)
                 parts.append(self.source.events_until(now - start))
+                if self._blind is not None:
+                    parts[0] = self._background(parts[0], cam_before, k)
                 lag = getattr(self.source, "lag", None)
                 if lag is not None:
                     st = self.stats
@@ -522,6 +619,15 @@ class ServerProcess:
 
     def send_out_of_order(self, n: int = 100) -> None:
         self._call("send_out_of_order", n)
+
+    def blind(self, on: bool = True, rate_hz: float = 50_000.0, seed: int = 11) -> None:
+        self._call("blind", on, rate_hz, seed)
+
+    def reset_hooks(self) -> None:
+        self._call("reset_hooks")
+
+    def hook_status(self) -> dict:
+        return self._call("hook_status")
 
     def send_out_of_range(self, n: int = 100) -> None:
         self._call("send_out_of_range", n)

@@ -14,7 +14,7 @@ import sys
 import tempfile
 import threading
 
-from .hooks import HookServer
+from fakes.hooks import HookServer
 from .slave import DrillSlave
 from .world import follow_flange, load_world
 

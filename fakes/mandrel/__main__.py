@@ -15,7 +15,7 @@ import tempfile
 import threading
 from pathlib import Path
 
-from fakes.drill.hooks import HookServer
+from fakes.hooks import HookServer
 from fakes.drill.world import follow_flange, load_world
 
 from .node import MandrelNode
