@@ -22,8 +22,8 @@ from cellctl.foundation.kinematics import KinematicsError, UrKinematics
 
 from .dynamics import GRAVITY, JointSensors
 from .urscript import Registers, ScriptError, ScriptRun, UrScriptProgram, compile_program
-from .arm_sim import (ArmNoise, ContactPlane, ForceMode, LinearMove, MotionError, Servo, SimulatedArm,
-                      SpeedJ, SpeedL, Stop, UntilContact, JointMove)
+from .arm_sim import (PROTECTIVE_DECELERATION, ArmNoise, ContactPlane, ForceMode, LinearMove, MotionError, Servo,
+                      SimulatedArm, SpeedJ, SpeedL, Stop, UntilContact, JointMove)
 
 log = logging.getLogger("fakes.ur")
 
@@ -285,6 +285,41 @@ class Controller:
         if self.safety_mode == SafetyMode.ROBOT_EMERGENCY_STOP:
             self.safety_mode = SafetyMode.NORMAL
             self.note("emergency stop released; power on and release the brakes to continue")
+
+    def reboot(self, power_on: bool) -> None:
+        """The controller restarts (a reboot, a power cycle of the control box): what a booted controller is.
+
+        The arm is braked where it is (a category 0 stop: ``Stop`` at the protective deceleration); every
+        program is gone (stopped, nothing loaded), the registers, digital/analog outputs and bit registers
+        are 0, the speed slider 100 %, the TCP and payload the installation's (identity, 0 kg), the F/T
+        zero forgotten, the safety system NORMAL, and the controller clock restarts at 0 (RTDE ``timestamp``
+        is the time since the controller started).  ``power_on``: the installation's *auto-initialize*
+        start-up (power on, brakes released): robot mode RUNNING, as this fake starts; else POWER_OFF, as a
+        real UR boots by default: dashboard ``power on`` then ``brake release`` bring it to RUNNING.
+        """
+        self.note(f"controller rebooting (boots to {'RUNNING' if power_on else 'POWER_OFF'})", logging.WARNING)
+        arm = self.arm
+        arm.force_mode = None
+        arm.motion = Stop(deceleration=PROTECTIVE_DECELERATION)
+        arm.fault = None
+        arm.set_tcp(np.zeros(6))
+        arm.payload, arm.payload_cog = 0.0, np.zeros(3)
+        arm.ft_offset = np.zeros(6)
+        self.stop_program("controller reboot")
+        self.loaded_program, self.loaded_script, self.program_name = None, None, "<unnamed>"
+        self.int_offset = self.float_offset = 0
+        self.in_int, self.out_int = [0] * 48, [0] * 48
+        self.in_dbl, self.out_dbl = [0.0] * 48, [0.0] * 48
+        self.in_bits = self.out_bits = self.digital_out = 0
+        self.analog_out = [0.0, 0.0]
+        self.speed_fraction = 1.0
+        self.async_motion, self.watchdog_hz = None, 0.0
+        self.async_wr_count = self.async_op_id = 0
+        self.safety_mode = SafetyMode.NORMAL
+        self.protective_since = None
+        self.robot_mode = RobotMode.RUNNING if power_on else RobotMode.POWER_OFF
+        self.time = 0.0
+        self.counters["reboots"] = self.counters.get("reboots", 0) + 1
 
     @property
     def safety_status_bits(self) -> int:

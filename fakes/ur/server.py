@@ -225,28 +225,107 @@ class FakeUrServer:
         self._jitter_rng = np.random.default_rng(7)
         self._release_at = 0.0
         self.running = threading.Event()
-        self.listeners: list[socket.socket] = []
+        self.listeners: dict[int, socket.socket] = {}
+        self.down_until: float | None = None  # rebooting: RTDE, dashboard and script ports refuse until then
+        self._boot_timer: threading.Timer | None = None
+        self._initial_latency = 0.0  # the latency at start (the world's noise): what ``reset`` goes back to
         self.tick_stats = {"late_cycles": 0, "max_lateness_s": 0.0}
         self._tick = 0
 
     # -- lifecycle ------------------------------------------------------------------------------------------
+    def _device_ports(self) -> tuple[tuple[int, object], ...]:
+        """The controller's own servers (down while it reboots); the hook port is the fake's, always up."""
+        return ((RTDE_PORT, self._serve_rtde), (DASHBOARD_PORT, self._serve_dashboard),
+                (SCRIPT_PORT, self._serve_script))
+
+    def _listen(self, port: int, handler) -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((self.host, port))
+        s.listen(8)
+        self.listeners[port] = s
+        threading.Thread(target=self._accept, args=(s, handler), daemon=True, name=f"accept-{port}").start()
+
+    def _close_listener(self, port: int) -> None:
+        s = self.listeners.pop(port, None)
+        if s is not None:
+            try:
+                s.shutdown(socket.SHUT_RDWR)  # wakes the accept() blocked on it (close alone does not)
+            except OSError:
+                pass
+            s.close()
+
     def start(self) -> None:
         self.running.set()
-        for port, handler in ((RTDE_PORT, self._serve_rtde), (DASHBOARD_PORT, self._serve_dashboard),
-                              (SCRIPT_PORT, self._serve_script), (self.hook_port, self._serve_hooks)):
-            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            s.bind((self.host, port))
-            s.listen(8)
-            self.listeners.append(s)
-            threading.Thread(target=self._accept, args=(s, handler), daemon=True, name=f"accept-{port}").start()
+        self._initial_latency = self.latency
+        for port, handler in (*self._device_ports(), (self.hook_port, self._serve_hooks)):
+            self._listen(port, handler)
         threading.Thread(target=self._cycle, daemon=True, name="control-cycle").start()
 
     def stop(self) -> None:
         self.running.clear()
-        for s in self.listeners:
-            s.close()
+        with self.lock:
+            if self._boot_timer is not None:
+                self._boot_timer.cancel()
+            for port in list(self.listeners):
+                self._close_listener(port)
         self.drop_connections()
+
+    # -- reboot ---------------------------------------------------------------------------------------------
+    def reboot(self, down_s: float, power_on: bool = True) -> None:
+        """The controller reboots: every RTDE, dashboard and script connection is closed, their ports refuse
+        connections (nothing listens: ECONNREFUSED) for ``down_s``, the controller comes back in its boot
+        state (:meth:`Controller.reboot`), then the ports listen again.  The hook port stays up throughout
+        (and the truth stream with it: the arm, braked, is still there).  A reboot while rebooting restarts
+        the down time."""
+        if not 0 <= down_s <= 3600:
+            raise ValueError(f"reboot: down_s must be 0..3600 s, got {down_s!r}")
+        with self.lock:
+            if self._boot_timer is not None:
+                self._boot_timer.cancel()
+            for port, _ in self._device_ports():
+                self._close_listener(port)
+            self.down_until = time.monotonic() + down_s
+            self.frozen = False
+            self.core.reboot(power_on)
+        self.drop_connections()
+        timer = threading.Timer(down_s, self._boot_done)
+        timer.daemon = True
+        with self.lock:
+            self._boot_timer = timer
+        timer.start()
+
+    def _boot_done(self) -> None:
+        with self.lock:
+            if not self.running.is_set() or self.down_until is None:
+                return
+            try:
+                for port, handler in self._device_ports():
+                    if port not in self.listeners:
+                        self._listen(port, handler)
+            except OSError as exc:  # e.g. the port taken meanwhile: try again shortly, say why
+                log.warning("reboot: cannot listen again yet: %s", exc)
+                self._boot_timer = threading.Timer(0.2, self._boot_done)
+                self._boot_timer.daemon = True
+                self._boot_timer.start()
+                return
+            self.down_until = None
+            self._boot_timer = None
+            self.core.note("controller booted: RTDE, dashboard and script ports listening again")
+
+    @property
+    def rebooting(self) -> bool:
+        return self.down_until is not None
+
+    def _refuse_while_down(self, sock: socket.socket) -> bool:
+        """A connection accepted just before the reboot closed the listener: close it too."""
+        if self.down_until is None:
+            return False
+        try:
+            sock.close()
+        except OSError:
+            pass
+        return True
 
     def _accept(self, listener: socket.socket, handler) -> None:
         while self.running.is_set():
@@ -274,6 +353,8 @@ class FakeUrServer:
         sock.settimeout(None)
         conn = _RtdeConnection(self, sock, peer)
         with self.lock:
+            if self._refuse_while_down(sock):
+                return
             self.rtde.append(conn)
         conn.run()
 
@@ -348,6 +429,8 @@ class FakeUrServer:
     # -- dashboard (line protocol) ---------------------------------------------------------------------------
     def _serve_dashboard(self, sock: socket.socket, peer: tuple) -> None:
         with self.lock:
+            if self._refuse_while_down(sock):
+                return
             self.others.append(sock)
         f = sock.makefile("rb")
         try:
@@ -387,6 +470,8 @@ class FakeUrServer:
     # -- script port -----------------------------------------------------------------------------------------
     def _serve_script(self, sock: socket.socket, peer: tuple) -> None:
         with self.lock:
+            if self._refuse_while_down(sock):
+                return
             self.others.append(sock)
         buf = ""
         end = re.compile(r"^end[ \t]*$", re.M)
@@ -457,6 +542,8 @@ class FakeUrServer:
                 gt = core.ground_truth()
             gt["frozen"], gt["latency_s"] = self.frozen, self.latency
             gt["rtde_clients"] = len(self.rtde)
+            gt["rebooting"] = self.rebooting
+            gt["down_for_s"] = max(0.0, self.down_until - time.monotonic()) if self.down_until is not None else 0.0
             gt["tick"] = dict(self.tick_stats)
             return gt
         if op == "protective_stop":
@@ -481,6 +568,24 @@ class FakeUrServer:
             return None
         if op == "latency":
             self.latency = max(0.0, float(req.get("seconds", 0.0)))
+            return None
+        if op == "reboot":
+            power = str(req.get("power", "on"))
+            if power not in ("on", "off"):
+                raise ValueError(f"reboot: power must be 'on' (auto-initialize: boots to RUNNING) or 'off' "
+                                 f"(boots to POWER_OFF), got {power!r}")
+            down_s = float(req.get("down_s", 5.0))
+            self.reboot(down_s, power_on=power == "on")
+            return {"t": time.monotonic(), "up_at": time.monotonic() + down_s}
+        if op == "reset":
+            # every fault hook off: not frozen, the start-up latency (the world's noise), a reboot under way
+            # ends now (ports listen again); the safety state is the controller's, not a hook's (unlock it)
+            self.frozen = False
+            self.latency = self._initial_latency
+            with self.lock:
+                if self._boot_timer is not None:
+                    self._boot_timer.cancel()
+            self._boot_done()
             return None
         if op == "add_plane":
             plane = plane_from_dict(req["plane"])
