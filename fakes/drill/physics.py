@@ -8,7 +8,8 @@ Cutting model (twist drill, per material, see docs/endeffector.md):
     thrust               F = Kth · f · D · (0.4 · chisel + 0.6 · e_lips) [N]  (the chisel edge exits first)
     current              I = I_idle + M / k_t, capped by the drive at I_max
 When M exceeds the motor's torque at I_max the spindle decelerates; f grows as n falls, so it runs away into
-a stall.  A current above the unit's ``current_limit`` for 50 ms is fault 1 (stall/overcurrent); a thrust
+a stall.  Two fault hooks change the cut: a worn drill (``DrillState.blunt``, M × factor, so the current
+rises) and a workpiece thicker than planned (``DrillState.no_breakthrough``: the far side is never reached).  A current above the unit's ``current_limit`` for 50 ms is fault 1 (stall/overcurrent); a thrust
 above the feed axis' force makes the feed lag (fault 2, following error).  Every fault stops the spindle and
 retracts the feed (the unit's own safe reaction); it is cleared by a FAULT_RESET rising edge.
 """
@@ -97,6 +98,8 @@ class DrillState:
     heartbeat_t0: float = 0.0
     last_request: float = 0.0
     stalled: bool = False  # hook: a seized spindle
+    blunt: float = 1.0  # hook: a worn drill, cutting torque (and so current) x this; 1: sharp
+    no_breakthrough: bool = False  # hook: the material goes on past the feed's depth (no far side)
     estop: bool = False
     overtemp: bool = False
     events: list[dict] = field(default_factory=list)
@@ -291,7 +294,7 @@ class DrillModel:
             f = v_feed / (n / 60.0) if n > 1.0 else (1e-3 if v_feed > 0 else 0.0)
             f = min(f, 1e-3)
             D = p.drill_diameter
-            torque = self.material.kc * f * D * D / 8.0 * e_lips
+            torque = self.material.kc * f * D * D / 8.0 * e_lips * s.blunt
             thrust = self.material.kth * f * D * (0.4 * chisel + 0.6 * e_lips)
         else:
             torque = thrust = 0.0
@@ -342,12 +345,32 @@ class DrillModel:
                 s.breakthrough = True
                 self._event("breakthrough", feed_pos=s.feed_pos, tip_depth=z)
 
+    def blunt_window(self, rpm: float | None = None, feed_m_s: float | None = None) -> dict[str, float] | None:
+        """The ``blunt`` factors between which the full cut's current exceeds ``current_limit`` (fault 1 after
+        50 ms) while the torque stays within the motor (the spindle keeps its speed, no stall), at ``rpm`` and
+        ``feed_m_s`` (default: the set-points now; None if either is 0):
+
+            trip  = (I_limit − I_idle) · k_t / M₁,   seize = (I_max − I_idle) · k_t / M₁,
+            M₁ = Kc · f · D² / 8 with f = v_feed / (n / 60)   (the torque of the sharp drill, lips engaged).
+
+        The current carries 2 % noise and must stay above the limit for 50 ms: pick ≥ 1.1 × trip."""
+        s, p = self.s, self.p
+        n = float(rpm if rpm is not None else s.speed_sp)
+        v = float(feed_m_s if feed_m_s is not None else s.feed_rate_sp / 1e5)
+        if n <= 0 or v <= 0:
+            return None
+        f = min(v / (n / 60.0), 1e-3)
+        m1 = self.material.kc * f * p.drill_diameter ** 2 / 8.0
+        return {"trip_factor": (s.current_limit / 100.0 - p.i_idle) * p.k_t / m1,
+                "seize_factor": (p.i_max - p.i_idle) * p.k_t / m1, "rpm": n, "feed_m_s": v,
+                "sharp_current_a": p.i_idle + m1 / p.k_t}
+
     def _engagement(self, z: float) -> tuple[float, float]:
         """(lip engagement 0..1, chisel engagement 0 or 1) with the tip ``z`` past the near surface."""
         if z <= 0:
             return 0.0, 0.0
         L = (self.p.drill_diameter / 2) / math.tan(math.radians(self.p.point_half_angle_deg))
-        t = self.thickness
+        t = math.inf if self.s.no_breakthrough else self.thickness
         entry = min(1.0, z / L)
         exit_ = 1.0 - min(1.0, max(0.0, (z - t) / L))
         return min(entry, exit_), 1.0 if z <= t else 0.0

@@ -215,6 +215,25 @@ class DrillSlave:
                 self.model.s.stalled = bool(on)
                 return time.monotonic()
 
+        def blunt(factor: float = 1.0, rpm: float | None = None, feed_m_s: float | None = None) -> dict:
+            """A worn drill: the cutting torque, and with it the spindle current, x ``factor`` (1: sharp again;
+            it survives a fault reset: the drill is still worn).  Returns the hook's time and the factors
+            between which the unit's over-current trip (fault 1) fires during the feed without the spindle
+            seizing, at ``rpm``/``feed_m_s`` or the set-points now (``DrillModel.blunt_window``)."""
+            if not 0 < float(factor) <= 1000:
+                raise ValueError(f"blunt: factor must be in (0, 1000], got {factor!r}")
+            with self.lock:
+                self.model.s.blunt = float(factor)
+                return {"t": time.monotonic(), "factor": float(factor),
+                        "window": self.model.blunt_window(rpm, feed_m_s)}
+
+        def no_breakthrough(on: bool = True) -> float:
+            """The workpiece goes on past the feed's depth (a stack thicker than planned): the lips never leave
+            a far side, the thrust never drops, the feed reaches its depth with no BREAKTHROUGH."""
+            with self.lock:
+                self.model.s.no_breakthrough = bool(on)
+                return time.monotonic()
+
         def freeze(on: bool = True, answer: bool = False) -> None:
             """The unit hangs: physics and heartbeat stop; ``answer``: its Modbus stack still answers."""
             with self.lock:

@@ -219,12 +219,33 @@ class MandrelNode:
                 self._frozen = bool(on)
                 self.server.drop = bool(on)
 
-        def kill_link() -> None:
-            self.server.kill()
+        def kill_link(on: bool = True) -> float:
+            """The CAN link is cut: every socketcand connection closed, new ones accepted and closed at once
+            (until ``restore_link`` / ``kill_link(on=False)``).  The node itself runs on."""
+            if on:
+                self.server.kill()
+            else:
+                self.server.restore()
+            return time.monotonic()
+
+        def restore_link() -> float:
+            """The link is back: socketcand serves new connections again (the old ones stay closed)."""
+            self.server.restore()
+            return time.monotonic()
 
         def stop_heartbeat() -> float:
             self.node.nmt.stop_heartbeat()
             return time.monotonic()
+
+        def start_heartbeat(period_ms: int | None = None) -> float:
+            """The heartbeat producer on again, every ``period_ms`` (default: the producer heartbeat time in
+            0x1017, as the master wrote it)."""
+            with self.lock:
+                ms = int(period_ms) if period_ms is not None else int(self.node.sdo[0x1017].raw)
+                if ms <= 0:
+                    raise ValueError(f"start_heartbeat: period {ms} ms (0x1017 is 0: no heartbeat configured)")
+                self.node.nmt.start_heartbeat(ms)
+                return time.monotonic()
 
         def jam(on: bool = True) -> None:
             with self.lock:
@@ -241,11 +262,13 @@ class MandrelNode:
 
         def reset() -> None:
             """Back to the state after power-on (tests share one fake): fresh physics, hooks off, tool at its
-            initial pose, boot-up and PRE-OPERATIONAL with the EDS heartbeat time."""
+            initial pose, boot-up and PRE-OPERATIONAL with the EDS heartbeat time (so the heartbeat runs
+            again after ``stop_heartbeat``), the link restored after ``kill_link``."""
             with self.lock:
                 self.physics = MandrelPhysics(self._params, self._geometry, self._emcy, now=time.monotonic())
                 self._frozen = False
                 self.server.drop = False
+                self.server.restore()
                 self._abort_next.clear()
                 self.world.tool.set_flange_pose(self._initial_B_T_E)
                 self.node.data_store.clear()

@@ -4,8 +4,8 @@ Protocol (as python-can's ``socketcand`` interface speaks it, see ../shared/docs
 server greets ``< hi >``; the client sends ``< open CHANNEL >`` and ``< rawmode >``, each answered ``< ok >``;
 frames come in as ``< send 601 8 23 17 10 0 64 0 0 0 >`` and go out as ``< frame 581 SEC.USEC HEX >``.
 Every frame from one client reaches the virtual channel (the fake node) and every other client, as on a
-real bus.  Hooks: ``drop`` (frames vanish in both directions, TCP stays up) and ``kill`` (connections closed,
-new ones refused).
+real bus.  Hooks: ``drop`` (frames vanish in both directions, TCP stays up), ``kill`` (connections closed,
+new ones accepted and closed at once) and ``restore`` (after ``kill``: new connections served again).
 """
 
 from __future__ import annotations
@@ -69,6 +69,10 @@ class SocketcandServer:
                     pass
             self._clients.clear()
             self._raw.clear()
+
+    def restore(self) -> None:
+        """After :meth:`kill`: serve new connections again."""
+        self.killed = False
 
     # ---- threads ----------------------------------------------------------------------------------
     def _accept(self) -> None:

@@ -21,7 +21,7 @@ from collections import deque
 import numpy as np
 
 from .arm_sim import ArmNoise
-from .controller import Controller, plane_from_dict
+from .controller import Controller, RobotMode, SafetyMode, plane_from_dict
 from .dashboard import Dashboard, read_line
 from .wire import (HEADER, RTDE_CONTROL_PACKAGE_PAUSE, RTDE_CONTROL_PACKAGE_SETUP_INPUTS,
                    RTDE_CONTROL_PACKAGE_SETUP_OUTPUTS, RTDE_CONTROL_PACKAGE_START, RTDE_DATA_PACKAGE,
@@ -579,13 +579,23 @@ class FakeUrServer:
             return {"t": time.monotonic(), "up_at": time.monotonic() + down_s}
         if op == "reset":
             # every fault hook off: not frozen, the start-up latency (the world's noise), a reboot under way
-            # ends now (ports listen again); the safety state is the controller's, not a hook's (unlock it)
+            # ends now (ports listen again).  The safety state is the controller's (the daemon unlocks a
+            # protective stop through the dashboard); ``safety: true`` also does what an operator does at the
+            # pendant: emergency stop released, protective stop unlocked (no 5 s wait), power on, brakes off
             self.frozen = False
             self.latency = self._initial_latency
             with self.lock:
                 if self._boot_timer is not None:
                     self._boot_timer.cancel()
             self._boot_done()
+            if req.get("safety", False):
+                with self.lock:
+                    core.release_emergency_stop()
+                    if core.safety_mode == SafetyMode.PROTECTIVE_STOP:
+                        core.protective_since = 0.0  # long ago: the unlock is allowed
+                        core.unlock_protective_stop()
+                    core.robot_mode = RobotMode.RUNNING
+                    core.note("test hook: reset with safety: stops released, powered on, brakes released")
             return None
         if op == "add_plane":
             plane = plane_from_dict(req["plane"])

@@ -96,12 +96,19 @@ def test_reboot_to_power_off_needs_power_on_and_brake_release(fake_ur):
         db.disconnect()
 
 
-def test_reset_ends_a_reboot_at_once(fake_ur):
+def test_reset_ends_a_reboot_at_once_and_with_safety_releases_the_stops(fake_ur):
     host, hooks = fake_ur.host, fake_ur.hooks
     hooks.call("reboot", down_s=60.0)
     assert _refused(host, RTDE_PORT)
     hooks.call("reset")
     assert not _refused(host, RTDE_PORT) and not hooks.state()["rebooting"]
+    for stop in ("emergency_stop", "protective_stop"):
+        hooks.call(stop)
+        hooks.call("reset")
+        assert hooks.state()["safety_mode"] != 1  # the controller's safety state is not a hook's
+        hooks.call("reset", safety=True)
+        st = hooks.state()
+        assert st["safety_mode"] == 1 and st["robot_mode"] == 7, (stop, st["safety_mode"], st["robot_mode"])
 
 
 async def test_the_arm_driver_reconnects_after_a_reboot_by_itself(fake_ur):
