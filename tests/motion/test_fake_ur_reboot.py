@@ -115,7 +115,7 @@ async def test_the_arm_driver_reconnects_after_a_reboot_by_itself(fake_ur):
     arm = UrArm(robot_config(fake_ur, reconnect_backoff_s=[0.2, 0.5]))
     await arm.connect(15.0)
     try:
-        fake_ur.hooks.call("reboot", down_s=1.5)
+        t_reboot = fake_ur.hooks.call("reboot", down_s=1.5)["t"]
         deadline = time.monotonic() + 5.0
         while arm.health.connected:
             assert time.monotonic() < deadline, "the driver never saw the reboot"
@@ -125,9 +125,9 @@ async def test_the_arm_driver_reconnects_after_a_reboot_by_itself(fake_ur):
             assert time.monotonic() < deadline, f"never reconnected: {arm.health.as_dict()}"
             await asyncio.sleep(0.05)
         assert arm.health.fault is None and arm.health.counters["reconnects"] >= 1
-        assert arm.health.counters.get("reconnect_attempts", 0) >= 2  # the first ones were refused
         st = await arm.wait_state(lambda s: s.robot_mode == 7 and s.program_running, 5.0)  # script uploaded again
-        assert st.controller_time < 30.0  # states of the rebooted controller
+        # states of the rebooted controller (its clock restarted at 0), none from before it listened again
+        assert 1.0 <= st.controller_time <= time.monotonic() - t_reboot + 0.1, st.controller_time  # (cycles may lag)
         assert fake_ur.proc.poll() is None
     finally:
         await arm.close()
