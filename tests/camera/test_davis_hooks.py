@@ -180,7 +180,8 @@ async def test_freeze_is_a_liveness_fault_and_unfreezing_serves_a_new_reader(fak
     assert len(await _take(cam, lambda k: k >= 2_000, 5.0)) >= 2_000
     t_freeze = fake.hooks("freeze", on=True)
     exc, t_fault = await _fault_within(cam, 3.0)
-    assert "no events" in str(exc) and 0.4 <= t_fault - t_freeze <= 0.4 + 0.6, (str(exc), t_fault - t_freeze)
+    # 0.4 s of silence from the last event before the freeze (up to a packet or two earlier)
+    assert "no events" in str(exc) and 0.35 <= t_fault - t_freeze <= 0.4 + 0.6, (str(exc), t_fault - t_freeze)
     st = fake.hooks("status")
     assert st["frozen"] and st["clients"] >= 1  # the connection stayed open: a hung camera, not a closed one
     fake.hooks("freeze", on=False)

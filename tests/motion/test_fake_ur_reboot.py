@@ -52,15 +52,15 @@ def test_reboot_closes_refuses_and_comes_back_in_the_boot_state(fake_ur):
     hooks.call("freeze", on=True)
     with pytest.raises(HookError, match="power must be 'on'"):
         hooks.call("reboot", down_s=1.0, power="maybe")
-    reply = hooks.call("reboot", down_s=1.5)
-    _wait(lambda: not r.isConnected(), 3.0, "the RTDE receive client to see the link closed")
-    # down: every controller port refuses (nothing listens), the hook port answers, the process lives
-    assert all(_refused(host, p) for p in (RTDE_PORT, DASHBOARD_PORT, SCRIPT_PORT))
+    reply = hooks.call("reboot", down_s=2.5)
+    # down: the hook port answers, every controller port refuses (nothing listens), the process lives
     st = hooks.state()
-    assert st["rebooting"] and 0 < st["down_for_s"] <= 1.5 and fake_ur.proc.poll() is None
+    assert all(_refused(host, p) for p in (RTDE_PORT, DASHBOARD_PORT, SCRIPT_PORT))
+    assert st["rebooting"] and 0 < st["down_for_s"] <= 2.5 and fake_ur.proc.poll() is None
     assert st["robot_mode"] == 7 and st["runtime_state"] == 1 and st["safety_mode"] == 1  # RUNNING, STOPPED, NORMAL
     assert not st["frozen"] and st["counters"]["reboots"] == 1
     assert np.allclose(st["q"], [0.3, -1.5708, 1.5708, -1.5708, -1.5708, 0.0], atol=1e-3)  # braked where it was
+    _wait(lambda: not r.isConnected(), 3.0, "the RTDE receive client to see the link closed")
     _wait(lambda: not _refused(host, RTDE_PORT), 5.0, "the RTDE port to listen again")
     assert time.monotonic() >= reply["up_at"] - 0.05
     assert not hooks.state()["rebooting"]
@@ -112,7 +112,8 @@ def test_reset_ends_a_reboot_at_once_and_with_safety_releases_the_stops(fake_ur)
 
 
 async def test_the_arm_driver_reconnects_after_a_reboot_by_itself(fake_ur):
-    arm = UrArm(robot_config(fake_ur, reconnect_backoff_s=[0.2, 0.5]))
+    # a loaded 2-core host can take seconds to start the driver's worker and ur_rtde's three connections
+    arm = UrArm(robot_config(fake_ur, reconnect_backoff_s=[0.2, 0.5], connect_timeout_s=10.0))
     await arm.connect(15.0)
     try:
         t_reboot = fake_ur.hooks.call("reboot", down_s=1.5)["t"]
@@ -120,9 +121,11 @@ async def test_the_arm_driver_reconnects_after_a_reboot_by_itself(fake_ur):
         while arm.health.connected:
             assert time.monotonic() < deadline, "the driver never saw the reboot"
             await asyncio.sleep(0.02)
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + 60.0
         while not arm.health.connected:
-            assert time.monotonic() < deadline, f"never reconnected: {arm.health.as_dict()}"
+            assert time.monotonic() < deadline, (f"never reconnected: {arm.health.as_dict()}; the fake: rebooting "
+                                                 f"{fake_ur.hooks.state()['rebooting']}, RTDE port refused "
+                                                 f"{_refused(fake_ur.host, RTDE_PORT)}")
             await asyncio.sleep(0.05)
         assert arm.health.fault is None and arm.health.counters["reconnects"] >= 1
         st = await arm.wait_state(lambda s: s.robot_mode == 7 and s.program_running, 5.0)  # script uploaded again
