@@ -47,7 +47,7 @@ class EventSource(Protocol):
         """Events whose time (relative to the stream start) is before ``elapsed_s``, each once."""
 
     # optional: ``camera_now_us`` (int), the camera time up to which ``events_until`` has delivered; the
-    # server's blind hook dates its background events by it (without it: the wall clock since the last event)
+X
 
 
 class RecordingSource:
