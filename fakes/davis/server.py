@@ -47,7 +47,7 @@ class EventSource(Protocol):
         """Events whose time (relative to the stream start) is before ``elapsed_s``, each once."""
 
     # optional: ``camera_now_us`` (int), the camera time up to which ``events_until`` has delivered; the
-X
+    # server's blind hook dates its background events by it (without it: one packet interval per packet)
 
 
 class RecordingSource:
