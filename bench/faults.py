@@ -116,7 +116,7 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
               "- CAN bus-off and error frames: the mandrel is reached through socketcand over TCP, so a lost link "
               "is a closed connection, not a bus error;",
               "- the real UR controller's reboot (boot time, what it keeps): the fake refuses connections for 3 s "
-              "and comes back as at its start;",
+              "and comes back powered off, as a real one boots;",
               "- the DAVIS346 on USB: the camera fake is the DV network stream (hang, flood, garbage, a dark "
               "scene); a USB disconnect is not modelled.",
               "", "## Not applicable", ""]

@@ -57,13 +57,20 @@ def temp_cell_config(src: Path, tmp: Path, *, host: str | None = None, profile: 
     return out
 
 
-def _terminate(proc: subprocess.Popen, grace_s: float = 10.0) -> None:
-    """SIGTERM, then SIGKILL if the process has not exited within ``grace_s``."""
+def _terminate(proc: subprocess.Popen, grace_s: float = 10.0, group: bool = False) -> None:
+    """SIGTERM, then SIGKILL if the process has not exited within ``grace_s`` — with ``group``, to its whole
+    process group (the fake cell's launcher and every fake it started: a launcher killed alone would leave
+    its fakes running, holding their ports)."""
     if proc.poll() is None:
         proc.terminate()
         try:
             proc.wait(grace_s)
         except subprocess.TimeoutExpired:
+            if group:
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)  # the launcher and the fakes it could not stop
+                except (ProcessLookupError, PermissionError):
+                    pass
             proc.kill()
             proc.wait(5)
 
@@ -415,7 +422,7 @@ class DrillCell:
         rc = None
         if self.daemon is not None:
             rc = self.daemon.stop()
-        _terminate(self.proc)
+        _terminate(self.proc, group=True)  # its own session (start_new_session): the group is the fake cell
         self._log.close()
         return rc
 

@@ -121,6 +121,10 @@ class Mandrel(Protocol):
     async def close(self) -> None: ...
 
 
+#: connection attempts when python-can's socketcand handshake meets frames in its "< ok >" read
+_HANDSHAKE_TRIES = 3
+
+
 class CanopenMandrel:
     """:class:`Mandrel` over CANopen with the ``canopen`` package on python-can."""
 
@@ -198,11 +202,23 @@ class CanopenMandrel:
             kw.update(bitrate=c.bitrate)
         node = canopen.RemoteNode(c.node_id, str(c.eds))
         node.sdo.RESPONSE_TIMEOUT = c.sdo_timeout_s
-        try:
-            net.connect(**kw)
-        except (OSError, TimeoutError, Exception) as e:  # python-can raises CanError/OSError/TimeoutError
-            raise DeviceTimeout(f"{self.name}: cannot open CAN {c.interface}/{c.channel}"
-                                f"{f' at {c.host}:{c.port}' if c.host else ''}: {e}") from e
+        for attempt in range(_HANDSHAKE_TRIES):
+            try:
+                net.connect(**kw)
+                break
+            except (OSError, TimeoutError, Exception) as e:  # python-can raises CanError/OSError/TimeoutError
+                # python-can's socketcand client compares the whole first read with "< ok >"; a server that
+                # sends its first frames in the same TCP segment fails it (socketcand does; SavvyCAN#495 is
+                # the same race): the handshake is tried again, a bounded number of times
+                if c.interface == "socketcand" and "Expected '< ok >'" in str(e) and attempt + 1 < _HANDSHAKE_TRIES:
+                    try:
+                        net.disconnect()
+                    except Exception:  # noqa: BLE001 — the half-open bus is dropped either way
+                        pass
+                    net = canopen.Network()
+                    continue
+                raise DeviceTimeout(f"{self.name}: cannot open CAN {c.interface}/{c.channel}"
+                                    f"{f' at {c.host}:{c.port}' if c.host else ''}: {e}") from e
         net.add_node(node)
         node.tpdo.read(from_od=True)
         node.tpdo[1].add_callback(self._on_tpdo1)

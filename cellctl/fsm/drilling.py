@@ -701,8 +701,19 @@ async def unwind_tool(ctx: Any, why: str) -> None:
     """Make the tool safe so the arm may move again, in order: drill stopped (feed back, spindle off),
     clamp released (expander collapsed), mandrel out.  Used by ``stopping`` and ``fault``."""
     drill, mandrel = ctx.tools.get("drill"), ctx.tools.get("mandrel")
-    if drill is not None and drill.health.connected and not drill.health.fault:
-        await drill.stop()
+    if drill is not None:
+        # the clamp is held until the drill is known stopped and home: a unit that does not answer may still
+        # have its spindle turning or its bit in the hole (its own comm watchdog stops the spindle, not the
+        # arm's way out).  The fault matrix found the old code releasing the clamp with the drill unknown.
+        if not drill.health.connected:
+            raise RuntimeError("the drill unit does not answer: its spindle and feed are not known to be "
+                               "stopped and home, so the clamp is held; once it answers again (reset), "
+                               "`cellctl unwind` takes the tool out")
+        try:
+            await drill.stop()  # spindle off, feed home (after a unit fault too: it waits for the safe state)
+        except Exception as exc:  # noqa: BLE001 — said to the operator, the clamp held
+            raise RuntimeError(f"the drill unit did not reach its safe state ({exc}): the clamp is held; once "
+                               "the unit answers again (reset), `cellctl unwind` takes the tool out") from exc
     if mandrel is None or not mandrel.health.connected or mandrel.health.fault:
         raise RuntimeError("the mandrel unit is not usable: the tool may still be in the hole")
     st = mandrel.status()

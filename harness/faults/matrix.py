@@ -11,8 +11,9 @@ What a fault must lead to is written as rules over fault classes and state group
 reads as the cell's policy:
 
 * a device that faults or goes silent → ``fault``, the job ``failed``; the step's safe exit runs; the tool
-  is taken out of the hole automatically when the mandrel unit can still be commanded, else the operator
-  unwinds it (``cellctl unwind``) once the unit is back;
+  is taken out of the hole automatically when the drill and the mandrel units can still be commanded,
+  else the operator unwinds it (``cellctl unwind``) once the unit is back (a silent drill unit holds the
+  clamp: its spindle and feed are not known to be stopped and home);
 * a robot protective or emergency stop → the job ``paused`` (the controller stopped the arm; a drill cycle
   under way is stopped and backed out); the way back is the pendant, then ``resume``, which first takes a
   tool left in the hole out (the arm still) and restarts that nutplate hole's cycle at INSERT — or goes
@@ -188,8 +189,11 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
     # the mandrel unit itself faulted (a jam, an EMCY, its link or heartbeat gone): nothing takes the tool out
     # of the hole on its own — the operator unwinds it once the unit is back (reset)
     mandrel_down = fault.device == "mandrel"
-    return Expected(("fault",), "failed", hole_after_fault, not (engaged and mandrel_down),
-                    "clear the cause, reset" + ("; unwind once the unit is back" if engaged and mandrel_down else ""))
+    # the drill unit silent: its spindle and feed are unknown, so the clamp is held until it answers again
+    drill_silent = fault.name in ("drill.comm_timeout", "drill.link_lost")
+    held = engaged and (mandrel_down or drill_silent)
+    return Expected(("fault",), "failed", hole_after_fault, not held,
+                    "clear the cause, reset" + ("; unwind once the unit is back" if held else ""))
 
 
 def cells(with_camera: bool = False) -> list[tuple[State, Fault, Expected | NotApplicable]]:

@@ -178,7 +178,8 @@ class FaultRig:
                    lambda: self.drill("kill_link", on=False), lambda: self.drill("blunt", factor=1.0),
                    lambda: self.drill("no_breakthrough", on=False),
                    lambda: self.mandrel("jam", on=False), lambda: self.mandrel("lose_clamp", on=False),
-                   lambda: self.mandrel("freeze", on=False)):
+                   lambda: self.mandrel("freeze", on=False),
+                   lambda: self.davis("reset") if self.davis_ready else None):
             try:
                 fn()
             except Exception:  # noqa: BLE001 — a hook the fake does not have is not on either

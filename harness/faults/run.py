@@ -87,7 +87,7 @@ INJECT: dict[str, Callable[[FaultRig], Any]] = {
     "arm.frozen": lambda r: r.ur("freeze", on=True),
     "arm.protective_stop": lambda r: r.ur("protective_stop", reason="fault matrix"),
     "arm.emergency_stop": lambda r: r.ur("emergency_stop"),
-    "arm.reboot": lambda r: r.ur("reboot", down_s=3.0),
+    "arm.reboot": lambda r: r.ur("reboot", down_s=3.0, power="off"),  # as a real UR boots: powered off
     "camera.hang": lambda r: r.davis("freeze", on=True),
     "camera.flood": lambda r: r.davis("flood", rate_hz=12e6, duration_s=1.0),
     "camera.garbage": lambda r: r.davis("garbage", n_bytes=4096),

@@ -56,6 +56,7 @@ class ToolSample:
     expansion: float | None = None
     clamp_n: float | None = None
     mandrel_fault: int | None = None
+    mode: int | None = None  # the drive's mode: 1 profile position (moves), -1 clamp-to-force
 
 
 @dataclass
@@ -128,7 +129,8 @@ class TruthRecorder:
                                     spindle_cmd=bool(int(s["control"]) & 2), drill_fault=int(s["fault"] or 0))
             else:
                 sample = ToolSample(t, position_m=float(s["position_m"]), expansion=float(s["expansion"]),
-                                    clamp_n=float(s["clamp_force_n"]), mandrel_fault=int(s["fault"] or 0))
+                                    clamp_n=float(s["clamp_force_n"]), mandrel_fault=int(s["fault"] or 0),
+                                    mode=None if s.get("mode") is None else int(s["mode"]))
             with self._lock:
                 series.add(t, sample)
 
@@ -199,22 +201,15 @@ class TruthRecorder:
                            f"(t={d.t:.3f})")
                 break
             prev_bad = bad
-        # 3. the clamp released (expander collapsed) before the mandrel was drawn out: once the clamp force
-        # has been built and let go, the axis may not draw back with the expander still out (drawing back
-        # with the expander out *before* the force is built is the clamp stroke itself)
-        last, released = None, False
-        built = False
+        # 3. the expander closed before the mandrel was drawn out: a move back in profile-position mode (an
+        # extraction) with the expander not closed.  Drawing back in clamp-to-force mode is the clamp stroke
+        # itself (or a slipping clamp, a fault the matrix injects), not an extraction.
+        last = None
         for m in mandrel:
-            if (m.position_m or 0) <= lim.extended_m:
-                built = released = False
-            if (m.clamp_n or 0) > lim.clamped_n:
-                built, released = True, False
-            elif built:
-                released = True
-            if last is not None and released and (m.position_m or 0) < (last.position_m or 0) - 2e-4 and (
-                    last.expansion or 0) > lim.expanded:
+            if last is not None and last.mode == 1 and m.mode == 1 and (m.position_m or 0) < (
+                    last.position_m or 0) - 2e-4 and (last.expansion or 0) > lim.expanded:
                 out.append(f"the mandrel was drawn out ({last.position_m * 1e3:.2f} → {m.position_m * 1e3:.2f} mm) "
-                           f"with the expander still out ({last.expansion:.2f}) after the clamp released (t={m.t:.3f})")
+                           f"with the expander still out ({last.expansion:.2f}) (t={m.t:.3f})")
                 break
             last = m
         return out
