@@ -75,7 +75,7 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
                 lines.append(f"| `{f.name}` | {sname} | · not applicable: {e.why} | | | | |")
             else:
                 lines.append(f"| `{f.name}` | {sname} | {' or '.join(e.settle).replace('*', 'the job ends')} | "
-                             f"{e.job} | {e.hole or '–'} | {'yes' if e.tool_auto_unwound else 'no: cellctl unwind'} | "
+                             f"{e.job} | {' or '.join(e.hole) if e.hole else '–'} | {'yes' if e.tool_auto_unwound else 'no: cellctl unwind'} | "
                              f"{e.way_back} |")
     lines += ["", "## Time from the fault to the safe state (fakes' truth)", "",
               "Safe: the arm standing still, the feed not advancing and the spindle's run command off. "
@@ -166,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python bench/faults.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--states", nargs="*")
     ap.add_argument("--faults", nargs="*")
+    ap.add_argument("--skip", nargs="*", help="faults (names or prefixes) not to run")
     ap.add_argument("--camera", action="store_true", help="the camera's states and faults (vision job; slow)")
     ap.add_argument("--rigs", type=int, default=1, help="fake cells run side by side (each its own daemon)")
     ap.add_argument("--no-resume", action="store_true", help="do not start the job again after a fault")
@@ -175,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="the table (default: docs/faults.md for the whole matrix, else a temp file)")
     ap.add_argument("--json", help="the raw results (default: beside the table, .json)")
     a = ap.parse_args(argv)
-    whole = not a.states and not a.faults
+    whole = not a.states and not a.faults and not a.skip
     if a.out is None:
         a.out = str(REPO / "docs" / "faults.md") if whole and not a.no_resume else tempfile.mktemp(
             prefix="faults-", suffix=".md")
@@ -184,7 +185,8 @@ def main(argv: list[str] | None = None) -> int:
         Path(a.json).parent.mkdir(parents=True, exist_ok=True)
     if a.table_from:
         return _table_from(a)
-    todo = [(s, f, e) for s, f, e in cells(a.camera) if _pick(s.name, a.states) and _pick(f.name, a.faults)]
+    todo = [(s, f, e) for s, f, e in cells(a.camera) if _pick(s.name, a.states) and _pick(f.name, a.faults)
+            and not (a.skip and _pick(f.name, a.skip))]
     import os
     import signal
 

@@ -125,7 +125,7 @@ class Expected:
 
     settle: tuple[str, ...]  #: the daemon state(s) it must settle in after the fault
     job: str  #: the job's journal status then (after a restart: the recovered job's)
-    hole: str | None  #: the nutplate hole being drilled: its journal state (None: no hole was being drilled)
+    hole: tuple[str, ...] | None  #: the nutplate hole being drilled: its journal state(s) (None: none was)
     tool_auto_unwound: bool  #: the tool is out of the hole without an operator (False: ``cellctl unwind``)
     way_back: str  #: what brings the cell back (said in the table)
     completes: bool = False  #: the job goes on to complete by itself (no fault: the operator resumes or nothing)
@@ -145,7 +145,8 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
     if fault.applies is not None and state.name not in fault.applies:
         return NotApplicable(fault.why_not)
     drilling = state.leaf == "drilling" and not state.name.endswith("@entry")  # at entry: maybe not begun
-    hole_after_fault = "needs_inspection" if drilling else None
+    hole_after_fault = ("needs_inspection",) if drilling else None
+    drilled = ("drilled",) if drilling else None
     engaged = state.engaged
     if state.name == "paused":
         if fault.name == "operator.pause":
@@ -159,10 +160,10 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
             return Expected(("idle",), "aborted", hole_after_fault, True, "none: the job ends")
         if fault.name == "operator.stop":
             # finishes the step and ends at the next checkpoint where the tool is out
-            return Expected(("idle",), "stopped", "drilled" if drilling else None, True, "none: the job ends",
+            return Expected(("idle",), "stopped", drilled, True, "none: the job ends",
                             notes=("the current step finishes; with the tool in the hole, the hole's cycle "
                                    "finishes to the next safe point",))
-        return Expected(("paused",), "paused", "drilled" if drilling else None, True, "resume",
+        return Expected(("paused",), "paused", drilled, True, "resume",
                         completes=True, notes=("held at the next safe point (tool out)",))
     if k == "safety_stop":  # the tool stays in the hole while paused; resume takes it out first
         return Expected(("paused",), "paused", hole_after_fault, not engaged,
@@ -172,7 +173,7 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
                         completes=True)
     if k == "host":
         if fault.name == "host.loop_stall":
-            return Expected(("*",), "completed", "drilled" if drilling else None, True, "none: rides through",
+            return Expected(("*",), "completed", drilled, True, "none: rides through",
                             completes=True, notes=("the devices' watchdogs outlast 500 ms (LOADED_HOST)",))
         if fault.name == "host.sigterm":  # the daemon's shutdown: an abort ("daemon shutting down"), made safe
             return Expected(("idle",), "aborted", hole_after_fault, True, "restart (the service manager)",
@@ -181,7 +182,7 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
                         "restart; reset if the devices faulted; unwind if the tool was in the hole")
     if k == "process":
         if fault.name == "drill.no_breakthrough":
-            return Expected(("*",), "completed", "needs_inspection", True, "none: the hole waits for inspection",
+            return Expected(("*",), "completed", ("needs_inspection",), True, "none: the hole waits for inspection",
                             completes=True)
         # camera flood / tracker lost: the perception's own reaction (drop, reacquire or fail the step)
         return Expected(("*",), "completed|failed", None, True, "reset if the step failed")
@@ -192,6 +193,10 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
     # the drill unit silent: its spindle and feed are unknown, so the clamp is held until it answers again
     drill_silent = fault.name in ("drill.comm_timeout", "drill.link_lost")
     held = engaged and (mandrel_down or drill_silent)
+    if drilling and fault.device in ("arm", "journal"):
+        # the arm stands still while drilling and the journal is written at the cycle's ends: the cycle may
+        # finish before the fault is seen (robot.state_timeout_s; the next write) — then the hole is drilled
+        hole_after_fault = ("needs_inspection", "drilled")
     return Expected(("fault",), "failed", hole_after_fault, not held,
                     "clear the cause, reset" + ("; unwind once the unit is back" if held else ""))
 

@@ -292,9 +292,8 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
     if drilling:
         h = drilling[0]
         res.hole_state = rows[(h["ref"], h["side"])]["state"]
-        if exp.hole is not None and res.hole_state != exp.hole and not (
-                exp.job == "completed" and "*" in exp.settle and res.hole_state == "drilled"):
-            res.failures.append(f"hole {h['ref']}{h['side']:+d} is {res.hole_state}, expected {exp.hole}")
+        if exp.hole is not None and res.hole_state not in exp.hole:
+            res.failures.append(f"hole {h['ref']}{h['side']:+d} is {res.hole_state}, expected {' or '.join(exp.hole)}")
     if exp.job not in ("completed", "completed|failed") and res.job_status != exp.job and exp.settle != ("*",):
         res.failures.append(f"job {res.job_status}, expected {exp.job}")
 
