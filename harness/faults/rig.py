@@ -262,8 +262,21 @@ class FaultRig:
                     self.call("reset")
                     done.append("reset")
                 elif leaf == "idle":
+                    # the tool left in the hole: nothing may move the arm before the operator unwinds it
+                    try:
+                        self.call("home")
+                        done.append("FAILED: home was accepted with the tool in the hole")
+                    except RpcError as exc:
+                        if "cellctl unwind" not in str(exc):
+                            done.append(f"FAILED: home refused without pointing at `cellctl unwind`: {exc}")
                     self.call("unwind")
                     done.append("unwind")
+                    try:  # once out, there is nothing left to unwind: refused, saying so
+                        self.call("unwind")
+                        done.append("FAILED: a second unwind was accepted")
+                    except RpcError as exc:
+                        if "nothing to unwind" not in str(exc):
+                            done.append(f"FAILED: a second unwind refused for another reason: {exc}")
                 elif leaf.startswith("job") or leaf == "homing":
                     time.sleep(0.1)  # still running (a stop after the step, or settling): wait
                     continue

@@ -371,6 +371,8 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
         if st == "drilled" and res.drilled.get(f"1{name}", 0) == 0 and not any(
                 w.startswith("hole inspect") for w in res.way_back):
             res.failures.append(f"nutplate hole 1{name} is 'drilled' in the journal but was never drilled")
+    res.failures += [w[len("FAILED: "):] for w in res.way_back if w.startswith("FAILED: ")]
+    res.way_back = [w for w in res.way_back if not w.startswith("FAILED: ")]
     res.safe = rig.truth.time_to_safe(t_fault, t_fault + 30.0)  # the way back took longer than that
     res.failures += rig.truth.violations(t_cell, time.monotonic())
     if res.failures:
