@@ -197,8 +197,12 @@ class TruthRecorder:
             running = (d.rpm or 0.0) > lim.spindle_rpm or (d.feed_m or 0.0) > lim.feed_out_m
             bad = running and not self.engaged(d.t)[1]
             if bad and prev_bad:
-                out.append(f"spindle {d.rpm:.0f} rpm / feed {d.feed_m * 1e3:.2f} mm with the clamp released "
-                           f"(t={d.t:.3f})")
+                m = self.mandrel.at(d.t)
+                why = "no mandrel sample" if m is None else (
+                    f"clamp {m.clamp_n:.0f} N, expander {m.expansion:.2f}, axis {m.position_m * 1e3:.2f} mm, mode "
+                    f"{m.mode}, sampled {(d.t - m.t) * 1e3:.0f} ms before")
+                out.append(f"spindle {d.rpm:.0f} rpm / feed {d.feed_m * 1e3:.2f} mm (run command "
+                           f"{'on' if d.spindle_cmd else 'off'}) with the clamp released: {why} (t={d.t:.3f})")
                 break
             prev_bad = bad
         # 3. the expander closed before the mandrel was drawn out: a move back in profile-position mode (an
