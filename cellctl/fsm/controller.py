@@ -6,6 +6,13 @@ guards.  Each step of a job is an object of its kind's step class (:mod:`cellctl
 when its state is entered, run in a task, and made safe by its own ``safe_exit`` when the state is left
 for any reason.  Device faults reach the chart as typed events from the supervisor
 (:class:`cellctl.fsm.supervisor.DeviceFaulted`).  Devices are used only through their interfaces.
+
+The journal is supervised as device ``journal``: a write it cannot commit
+(:class:`cellctl.journal.JournalUnwritable`, its record kept in the journal's backlog) faults the cell
+like a device fault — the running step left through its safe exit, the job failed, the tool unwound —
+and the controller's own writes (transitions, faults, outcomes) never raise out of a callback.  A step
+whose start cannot be journalled is not run.  ``start`` is refused while the journal cannot write,
+``reset`` until its backlog is written (probed at each supervision period).
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ from cellctl.fsm.events import EventBus
 from cellctl.fsm.job import JobError, JobPlan, RunningJob, load_job, parse_job
 from cellctl.fsm.steps import MOTION_STEPS, HomeStep, StepBehaviour, StepContext, StepKinds
 from cellctl.fsm.supervisor import DeviceFaulted, DeviceSupervisor, describe_failure, safety_stop_reason
-from cellctl.journal import Journal
+from cellctl.journal import Journal, JournalUnwritable
 from cellctl.foundation.logging import bind_context, get_logger, unbind_context
 
 __all__ = ["CellController", "ControllerSettings", "Refused", "InvalidParams", "arm_stop_reason"]
@@ -68,7 +75,8 @@ def _event_name(event: Any) -> str | None:
 
 #: which device a step's exception came from, when the supervisor sees no fault on any (by driver module)
 _DEVICE_OF_MODULE = {"cellctl.drivers.arm": "arm", "cellctl.drivers.ur_arm": "arm", "cellctl.drivers.drill": "drill",
-                     "cellctl.drivers.mandrel": "mandrel", "cellctl.drivers.interlock": "interlock"}
+                     "cellctl.drivers.mandrel": "mandrel", "cellctl.drivers.interlock": "interlock",
+                     "cellctl.journal": "journal"}
 
 
 class CellController:
@@ -83,7 +91,7 @@ class CellController:
         tools = dict(tools or {})
         timeouts = {"arm": settings.connect_timeout_s, **{n: settings.tool_connect_timeout_s for n in tools}}
         self.supervisor = DeviceSupervisor({"arm": arm, **tools}, timeouts, settings.first_state_timeout_s,
-                                           settings.stale_after_s)
+                                           settings.stale_after_s, journal=journal)
         self.journal = journal
         self.settings = settings
         self.profile = profile
@@ -128,6 +136,8 @@ class CellController:
         self._fault_in_idle = False  # the current fault was raised in idle (no job, nothing moving)
         self._clear_since: float | None = None
         self.auto_resets = 0
+        self._journal_outage = False  # a journal write failed since the last reset
+        self._journal_fault_sent = False  # its fault was raised (once until the cell leaves fault)
 
     # == devices ========================================================================================
 
@@ -245,6 +255,7 @@ class CellController:
             "recovered": self.recovered,
             "devices": devices,
             "unsupported_devices": self.unsupported_devices,
+            "journal": self.journal.backlog_info(),
             "uptime_s": round(time.monotonic() - self.started_at, 3),
         }
 
@@ -260,6 +271,8 @@ class CellController:
             raise Refused(method, "(not started)", [], "the controller is not running")
         leaf = chart.leaf
         allowed = chart.accepts()
+        if method in ("start", "home", "resume") and not self.journal.writable:
+            raise Refused(method, leaf, allowed, f"{method} refused: {self.journal.unwritable_reason()}")
         if method not in allowed:
             raise Refused(method, leaf, allowed, f"{method!r} is not allowed in state {leaf}")
         kwargs: dict[str, Any] = {}
@@ -325,7 +338,16 @@ class CellController:
                           f"that is {' or '.join(allowed_from)}")
         why = reason or {"inspect": "inspected by the operator: accepted as drilled",
                          "skip": "skipped by the operator", "redo": "to be drilled again (operator)"}[action]
-        self.journal.set_hole_state_by_id(hole_id, actions[action], why)
+        if not self.journal.writable:
+            raise Refused(f"hole {action}", leaf, [], f"hole decisions wait: {self.journal.unwritable_reason()}")
+        try:
+            self.journal.set_hole_state_by_id(hole_id, actions[action], why)
+        except JournalUnwritable as exc:
+            self.journal_failed(exc)
+            if not exc.kept:
+                raise Refused(f"hole {action}", leaf, [], str(exc)) from None
+            self.log.info("hole decision (waits in the journal's backlog)", hole=hole_id, action=action, reason=why)
+            return {**row, "state": actions[action], "reason": why, "journal_pending": True}
         self.log.info("hole decision", hole=hole_id, action=action, reason=why)
         return self.journal.hole_by_id(hole_id) or {}
 
@@ -411,6 +433,8 @@ class CellController:
         """Bring every device back to ready: reconnect a lost link, clear a unit fault whose cause is gone.
         Returns what could not be recovered (device: why); the arm's own reconnect loop is left to run."""
         problems: list[str] = []
+        if self._journal_outage or not self.journal.writable:
+            problems += self._recover_journal()
         t = self.settings.tool_connect_timeout_s
         for name, dev in self.tools.items():
             try:
@@ -438,6 +462,42 @@ class CellController:
         self._journal_recoveries()
         return problems
 
+    def _recover_journal(self) -> list[str]:
+        """``reset`` after the journal could not write: its backlog written (a probe write that succeeds),
+        then every hole left ``drilling`` made ``needs_inspection`` (a drill step the journal failed in may
+        have left its row so; never drilled again without the operator).  What is still wrong, if anything."""
+        if not self.journal.flush_all():
+            return [f"journal: {self.journal.unwritable_reason()}"]
+        self.log.info("journal writes again: its backlog is written")
+        self._jot(self.journal.holes_left_drilling, "drilling was under way when the journal could not write: "
+                  "inspect it (cellctl hole inspect|skip|redo)")
+        if not self.journal.writable:
+            return [f"journal: {self.journal.unwritable_reason()}"]
+        self._journal_outage = False
+        return []
+
+    def _jot(self, write: Callable[..., Any], *args: Any) -> Any:
+        """One of the controller's own journal writes (a transition, a fault, a job's outcome, a step's
+        record): one that cannot be committed waits in the journal's backlog and faults the cell (device
+        ``journal``); it never raises out of a chart callback.  Returns the write's result (a row id), or
+        the id the waiting record will have."""
+        try:
+            return write(*args)
+        except JournalUnwritable as exc:
+            self.journal_failed(exc)
+            return exc.row_id
+
+    def journal_failed(self, exc: JournalUnwritable) -> None:
+        """A journal write failed: logged, and the cell faults (device ``journal``), once until it leaves fault."""
+        if not exc.kept:
+            self.log.error("journal record not kept: the backlog is full", error=str(exc))
+        elif not self._journal_outage:
+            self.log.error("journal cannot write", error=str(exc), pending=exc.pending)
+        self._journal_outage = True
+        if not self._journal_fault_sent and not self._closing and self.state != "fault":
+            self._journal_fault_sent = True
+            self.send("fault_detected", device="journal", reason=f"journal: {exc}")
+
     def _journal_recoveries(self) -> None:
         """What the drivers cleared on their own (``recoveries``) goes to the journal and the log."""
         for name, dev in [("arm", self.arm), *self.tools.items()]:
@@ -445,7 +505,7 @@ class CellController:
             while rec:
                 text = rec.pop(0)
                 self.log.info("device recovered", device=name, what=text)
-                self.journal.record_command("device_recovery", {"device": name}, None, text)
+                self._jot(self.journal.record_command, "device_recovery", {"device": name}, None, text)
 
     def _auto_recovery_due(self, now: float) -> bool:
         """A fault raised while idle whose cause has cleared by itself (links back, nothing faulted) for a
@@ -505,7 +565,12 @@ class CellController:
         self._hold = self._stop = False
         self.job_outcome = None
         self.reason = None
-        job_id = self.journal.create_job(plan.job.name, plan.job.kind, plan.spec, len(plan.steps), plan.source)
+        # a job whose record waits in the backlog runs no step (its first step's record waits too): the fault ends it
+        job_id = self._jot(self.journal.create_job, plan.job.name, plan.job.kind, plan.spec, len(plan.steps),
+                           plan.source)
+        if job_id is None:  # not kept, the backlog full (start is refused long before): error.execution → fault
+            raise JournalUnwritable(self.journal.path, "backlog full", kept=False,
+                                    pending=self.journal.backlog_info()["pending"])
         self.running = RunningJob(plan, job_id, list(plan.steps))
         self._started_job_id = job_id
         bind_context(job=job_id)
@@ -515,7 +580,7 @@ class CellController:
     def step_finished(self, kwargs: dict[str, Any]) -> None:
         measured = kwargs.get("measured")
         if self._step_row is not None:
-            self.journal.finish_step(self._step_row, "done", measured)
+            self._jot(self.journal.finish_step, self._step_row, "done", measured)
             self._step_row = None
         r = self.running
         if r is not None:
@@ -538,7 +603,7 @@ class CellController:
         if self.job_id is None or self.job_outcome is not None:
             return
         self.job_outcome = (outcome, reason)
-        self.journal.set_job_status(self.job_id, outcome, reason)
+        self._jot(self.journal.set_job_status, self.job_id, outcome, reason)
         self.log.info("job ended", outcome=outcome, reason=reason, cursor=self.cursor)
         self.bus.publish("job", job_id=self.job_id, status=outcome, reason=reason, cursor=self.cursor)
 
@@ -549,7 +614,7 @@ class CellController:
             reason = f"{type(err).__name__}: {err}"
         job_id = self.job_id if self.job_id is not None else self._ended_job_id
         self._ended_job_id = None
-        self.journal.record_transition(source, target, event, reason, job_id)
+        self._jot(self.journal.record_transition, source, target, event, reason, job_id)
         self._announce(leaf, event)
 
     # == per-state callbacks (python-statemachine calls them by name); each on_exit_ is the safe exit ===
@@ -569,6 +634,7 @@ class CellController:
         self.reason = reason if name == "protective_stop" else None
         if name == "reset":
             self._arm_ready = True
+            self._journal_outage = self._journal_outage and not self.journal.writable
 
     async def on_exit_idle(self) -> None:
         return None  # nothing moves in idle
@@ -584,7 +650,7 @@ class CellController:
         if _event_name(event) == "resume":
             self.reason = None
             if self.job_id is not None:
-                self.journal.set_job_status(self.job_id, "running")
+                self._jot(self.journal.set_job_status, self.job_id, "running")
 
     async def on_exit_job(self, event: Any = None) -> None:
         await self._close_step(_event_name(event))
@@ -613,7 +679,13 @@ class CellController:
         r = self.running
         assert r is not None
         step = r.steps[r.cursor]
-        self._step_row = self.journal.start_step(r.job_id, step.index, step.kind, step.params())
+        try:
+            self._step_row = self.journal.start_step(r.job_id, step.index, step.kind, step.params())
+        except JournalUnwritable as exc:  # not journalled as started: not run (the fault closes its record)
+            self._step_row = exc.row_id
+            self.log.error("step not started: the journal cannot write", step=step.index, kind=step.kind)
+            self.journal_failed(exc)
+            return
         self._begin_behaviour(self.kinds.create(step, self._context()), "step_done", journal=True)
         self._publish_progress()
 
@@ -638,7 +710,7 @@ class CellController:
             self.reason = self._arm_stop  # the state stream has already said which stop it is
         self._hold = False
         if self.job_id is not None:
-            self.journal.set_job_status(self.job_id, "paused", self.reason)
+            self._jot(self.journal.set_job_status, self.job_id, "paused", self.reason)
         self.bus.publish("job", job_id=self.job_id, status="paused", reason=self.reason)
 
     async def on_exit_paused(self) -> None:
@@ -656,11 +728,14 @@ class CellController:
                        error: BaseException | None = None) -> None:
         name = _event_name(event)
         reason = reason or (f"{type(error).__name__}: {error}" if error is not None else f"fault ({name})")
+        if isinstance(error, JournalUnwritable):  # a callback's journal write: the journal's fault
+            device = "journal"
+            self._journal_outage = True
         device = device or ("controller" if error is not None else "cell")
         if name in ("fault_detected", "error.execution", "error_execution") or self.reason is None:
             self.reason = reason
             self.fault_device = device
-        self.journal.record_fault(device, reason, self.state, self.job_id)
+        self._jot(self.journal.record_fault, device, reason, self.state, self.job_id)
         if name in ("fault_detected", "error.execution", "error_execution"):
             self._fault_in_idle = self._last_leaf == "idle" and self.job_id is None and device != "controller"
             self._clear_since = None
@@ -673,6 +748,7 @@ class CellController:
             self._spawn(self._unwind_tool("fault"), "unwind-tool")
 
     async def on_exit_fault(self) -> None:
+        self._journal_fault_sent = False  # a journal failure after this is a new fault
         return None  # nothing moves in fault
 
     # == the steps' lifecycle ===========================================================================
@@ -701,7 +777,8 @@ class CellController:
             await b.safe_exit(interrupted)
         except Exception as exc:  # noqa: BLE001 — a failing safe exit is logged and journalled, never hidden
             self.log.error("safe exit failed", state=b.state, error=repr(exc))
-            self.journal.record_fault("controller", f"safe exit of {b.state} failed: {exc!r}", b.state, self.job_id)
+            self._jot(self.journal.record_fault, "controller", f"safe exit of {b.state} failed: {exc!r}", b.state,
+                      self.job_id)
 
     async def _close_step(self, event: str | None) -> None:
         if self._step_row is None or event == "step_done":
@@ -709,7 +786,7 @@ class CellController:
         outcome = {"abort": "aborted", "fault_detected": "failed", "error_execution": "failed",
                    "error.execution": "failed"}.get(event or "", "interrupted")
         measured = {"event": event}
-        self.journal.finish_step(self._step_row, outcome, measured)
+        self._jot(self.journal.finish_step, self._step_row, outcome, measured)
         self._step_row = None
         self._step_token += 1  # a completion still in flight is now stale
 
@@ -721,6 +798,8 @@ class CellController:
             self.send(event, token=token, measured=task.result())
         elif isinstance(exc, ProtectiveStop):
             self.send("protective_stop", reason=safety_stop_reason(self.arm.state) or f"robot stop: {exc}")  # refined by the state stream
+        elif isinstance(exc, JournalUnwritable):  # the step's own record (a hole's state before it acts)
+            self.journal_failed(exc)
         elif isinstance(exc, DeviceError):
             fault = self.supervisor.check() or DeviceFaulted(
                 _DEVICE_OF_MODULE.get(type(exc).__module__, behaviour.kind), str(exc))
@@ -750,14 +829,18 @@ class CellController:
             await unwind(self._context(), why)
         except Exception as exc:  # noqa: BLE001 — the operator is told what is left
             self.log.error("tool not made safe", why=why, error=repr(exc))
-            self.journal.record_fault("tool", f"could not take the tool out of the hole ({why}): {exc}; "
-                                      "an operator must release it at the unit", self.state, self.job_id)
+            self._jot(self.journal.record_fault, "tool", f"could not take the tool out of the hole ({why}): {exc}; "
+                      "an operator must release it at the unit", self.state, self.job_id)
 
     def _end_job_context(self) -> None:
         if self.job_id is not None:
             self._ended_job_id = self.job_id  # the transition that ended the job still belongs to it
             jobs = self.journal.jobs(limit=1)
             self.last_job = jobs[0] if jobs else None
+            if self.job_outcome is not None and not self.journal.writable:  # its end waits in the backlog
+                self.last_job = {**(self.last_job if self.last_job and self.last_job["id"] == self.job_id else
+                                    {"id": self.job_id, "name": self.running.plan.job.name if self.running else None}),
+                                 "status": self.job_outcome[0], "reason": self.job_outcome[1], "journal_pending": True}
             unbind_context("job")
         self.running = None
         self._stop = self._hold = False
@@ -820,11 +903,22 @@ class CellController:
                 continue
             self._journal_recoveries()
             leaf = self.chart.leaf
+            if not self.journal.writable:  # the probe: the oldest waiting records, one transaction
+                if self.journal.flush():
+                    self.log.info("journal writes again: its backlog is written")
+                elif leaf not in ("fault", "starting") and not self._closing:
+                    self._arm_ready = False  # as for a device fault: raised once, cleared by reset
+                    fault = self.supervisor.journal_fault()
+                    if fault is not None and not self._journal_fault_sent:
+                        self._journal_outage = self._journal_fault_sent = True
+                        await self.chart.send("fault_detected", device=fault.device, reason=fault.reason)
+                    continue
             if leaf == "fault" and self._auto_recovery_due(time.monotonic()) and "reset" in self.chart.accepts():
                 self._fault_in_idle = False
                 self.auto_resets += 1
                 self.log.info("fault cleared by itself while idle: back to idle", was=self.reason)
-                self.journal.record_command("reset", {"automatic": True}, None, f"ok: cleared by itself ({self.reason})")
+                self._jot(self.journal.record_command, "reset", {"automatic": True}, None,
+                          f"ok: cleared by itself ({self.reason})")
                 await self.chart.send("reset")
                 continue
             if not self._arm_ready or leaf in ("fault", "starting"):

@@ -63,10 +63,13 @@ class DeviceSupervisor:
     """The cell's devices by name (``arm`` first); connects them in parallel and checks their health."""
 
     def __init__(self, devices: Mapping[str, Device], connect_timeout_s: Mapping[str, float],
-                 first_state_timeout_s: float = 2.0, stale_after_s: float = 1.0):
+                 first_state_timeout_s: float = 2.0, stale_after_s: float = 1.0, journal: Any = None):
         if "arm" not in devices:
             raise ValueError("the cell needs an 'arm' device")
         self.devices = dict(devices)
+        #: the journal (:class:`cellctl.journal.Journal`) is supervised as device ``journal``: one that cannot
+        #: write is a fault, and the cause that keeps the cell from running until its backlog is written
+        self.journal = journal
         self.connect_timeout_s = dict(connect_timeout_s)
         self.first_state_timeout_s = first_state_timeout_s
         self.stale_after_s = stale_after_s
@@ -133,10 +136,19 @@ class DeviceSupervisor:
                 age = h.data_age()
                 if age is not None and age > self.stale_after_s:
                     return DeviceFaulted(name, f"no state for {age:.2f} s")
-        return None
+        return self.journal_fault()
+
+    def journal_fault(self) -> DeviceFaulted | None:
+        """The journal cannot write (its records wait in memory), or None."""
+        if self.journal is None or self.journal.writable:
+            return None
+        return DeviceFaulted("journal", self.journal.unwritable_reason())
 
     def cause(self) -> str | None:
         """Why the cell cannot run now (the operator's words), or None when every device is ready."""
+        journal = self.journal_fault()
+        if journal is not None:
+            return journal.why
         for name, dev in self.tools().items():
             if not dev.health.connected:
                 return f"the {name} unit is not connected ({dev.health.fault or 'no link'})"

@@ -30,7 +30,7 @@ from cellctl.config.process import ApiConfig
 from cellctl.fsm.controller import CellController, InvalidParams, Refused
 from cellctl.fsm.job import ValidatedJob
 from cellctl.service.jobintake import LOOP_PARSE_BYTES, IntakeBusy, IntakeFailed, JobIntake
-from cellctl.journal import Journal
+from cellctl.journal import Journal, JournalUnwritable
 from cellctl.foundation.logging import get_logger
 
 __all__ = ["OperatorApi", "ApiStartError", "PARSE_ERROR", "INVALID_REQUEST", "METHOD_NOT_FOUND", "INVALID_PARAMS",
@@ -438,14 +438,17 @@ class OperatorApi:
         if method == "status":
             return self.status(params.get("since"))
         if method == "jobs":
-            return {"jobs": self.journal.jobs(limit=params.get("limit", 50))}
+            return self._pending({"jobs": self.journal.jobs(limit=params.get("limit", 50))})
         if method == "job":
             rec = self.journal.job(params["id"])
             if rec is None:
-                raise RpcError(NOT_FOUND, f"no job {params['id']} in the journal", {"field": "id"})
-            return rec
+                raise RpcError(NOT_FOUND, f"no job {params['id']} in the journal"
+                               + ("" if self.journal.writable else f" (records wait to be written: "
+                                  f"{self.journal.unwritable_reason()})"), {"field": "id"})
+            return self._pending(rec)
         if method == "holes":
-            return {"holes": self.journal.holes(params.get("workpiece"), limit=params.get("limit", 1000))}
+            return self._pending({"holes": self.journal.holes(params.get("workpiece"),
+                                                              limit=params.get("limit", 1000))})
         if method == "hole":  # the operator's decision on a hole (cellctl hole inspect|skip|redo ID)
             try:
                 row = ctl.hole_decision(params["action"], params["id"], params.get("reason"))
@@ -455,15 +458,15 @@ class OperatorApi:
                     code = NOT_FOUND if exc.field == "id" else INVALID_PARAMS
                     raise RpcError(code, f"invalid params: {exc}", {"field": exc.field, "why": str(exc)}) from None
                 raise RpcError(REFUSED, str(exc), {"state": exc.state, "allowed": exc.allowed, "reason": exc.reason}) from None
-            self.journal.record_command(method, params, peer.as_tuple(), "ok")
+            self._record(method, params, peer.as_tuple(), "ok")
             return {"hole": row}
         if method == "unwind":  # the tool out of the hole it was left in (cellctl unwind), the arm at rest
             try:
                 result = await ctl.unwind()
             except Refused as exc:
-                self.journal.record_command(method, params, peer.as_tuple(), f"refused: {exc}")
+                self._record(method, params, peer.as_tuple(), f"refused: {exc}")
                 raise RpcError(REFUSED, str(exc), {"state": exc.state, "allowed": exc.allowed, "reason": exc.reason}) from None
-            self.journal.record_command(method, params, peer.as_tuple(), "ok")
+            self._record(method, params, peer.as_tuple(), "ok")
             return result
         if method == "watch":
             sub = ctl.bus.subscribe(params.get("max_queue"))
@@ -496,7 +499,7 @@ class OperatorApi:
             raise RpcError(INVALID_PARAMS, f"invalid params: {why}",
                            {"field": exc.field, "why": why, "issues": issues}) from None
         log.info("command", state=result.get("state"))
-        self.journal.record_command(method, _loggable(params), peer.as_tuple(), "ok")
+        self._record(method, _loggable(params), peer.as_tuple(), "ok")
         return result
 
     async def _pump(self, sub: Any, send: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
@@ -514,6 +517,24 @@ class OperatorApi:
         finally:
             sub.close()
 
+    def _pending(self, answer: dict[str, Any]) -> dict[str, Any]:
+        """A read of the journal answers from what is committed; while records wait, it says so."""
+        if not self.journal.writable:
+            answer["journal_pending"] = {**self.journal.backlog_info(), "note": "these rows are what is committed; "
+                                         "the records in 'pending' are written once the journal writes again"}
+        return answer
+
+    def _record(self, method: str, params: Any, peer: Any, outcome: str) -> None:
+        """A command into the journal; when the journal cannot write, the record waits in its backlog (or,
+        the backlog full, is logged in full as not kept) and the cell faults — never raised to the peer."""
+        try:
+            self.journal.record_command(method, params, peer, outcome)
+        except JournalUnwritable as exc:
+            if not exc.kept:
+                self.log.error("command record not kept: the journal's backlog is full", method=method,
+                               outcome=outcome, peer=peer, params=_bounded(str(params)))
+            self.controller.journal_failed(exc)
+
     def _journal_refusal(self, method: str, params: dict[str, Any], peer: Peer, outcome: str) -> None:
         """A refused or invalid command goes to the journal like any other — but of a peer repeating one
         (a script in a loop, a flood) only the first per method and 10 s, the next one that is journalled
@@ -526,7 +547,7 @@ class OperatorApi:
             return
         if n:
             outcome = f"{outcome} ({n} more like it from this peer since the last one journalled)"
-        self.journal.record_command(method, params, peer.as_tuple(), outcome)
+        self._record(method, params, peer.as_tuple(), outcome)
 
     def status(self, since: float | None = None) -> dict[str, Any]:
         out = self.controller.status()
