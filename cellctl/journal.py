@@ -347,10 +347,8 @@ class Journal:
         :class:`JournalUnwritable` is raised (the step that wrote it must not act on it)."""
         if self._backlog or self._lost:  # never written ahead of older records; the disk is not touched
             rid = self._new_id(table) if table is not None else None
-            if rid is not None:
-                built = build_with_id(build, rid)
-                return self._fail(_Pending(what, built, size, time.time(), table, rid), self._error or "pending")
-            return self._fail(_Pending(what, build, size, time.time()), self._error or "pending")
+            self._fail(_Pending(what, build if rid is None else build_with_id(build, rid), size, time.time(), table,
+                                rid), self._error or "records pending")
         done: tuple[list[Statement], int | None] | None = None
         try:
             self._db.execute("BEGIN IMMEDIATE")
@@ -363,8 +361,9 @@ class Journal:
             self._rollback()
             if not _is_write_failure(exc):
                 raise
-            if done is None:  # nothing built yet: the record is built when it is written
-                rec = _Pending(what, build, size, time.time())
+            if done is None:  # nothing built yet (BEGIN failed): built when written, an insert's id fixed now
+                rid = self._new_id(table) if table is not None else None
+                rec = _Pending(what, build if rid is None else build_with_id(build, rid), size, time.time(), table, rid)
             else:  # what was built is what waits: the same statements, with the same ids
                 frozen = done
                 rec = _Pending(what, lambda: frozen, size, time.time(), table, done[1] if table else None)
