@@ -414,11 +414,12 @@ class Journal:
     def backlog_full(self) -> bool:
         return len(self._backlog) >= MAX_BACKLOG_RECORDS or self._backlog_bytes >= MAX_BACKLOG_BYTES
 
-    def unwritable_reason(self) -> str | None:
+    def unwritable_reason(self, named: bool = True) -> str | None:
+        """Why the journal cannot write now (``named``: starting with the word "journal"), or None."""
         if self.writable:
             return None
         lost = sum(self._lost.values())
-        return (f"journal {self.path} cannot write ({self._error}): {len(self._backlog)} record(s) wait in memory"
+        return (("journal " if named else "") + f"{self.path} cannot write ({self._error}): {len(self._backlog)} record(s) wait in memory"
                 + (f", {lost} not kept (backlog full)" if lost else "") + "; free space on its disk")
 
     def backlog_info(self) -> dict[str, Any]:

@@ -466,13 +466,15 @@ class CellController:
         """``reset`` after the journal could not write: its backlog written (a probe write that succeeds),
         then every hole left ``drilling`` made ``needs_inspection`` (a drill step the journal failed in may
         have left its row so; never drilled again without the operator).  What is still wrong, if anything."""
+        pending = self.journal.backlog_info()["pending"]
         if not self.journal.flush_all():
-            return [f"journal: {self.journal.unwritable_reason()}"]
-        self.log.info("journal writes again: its backlog is written")
+            return [str(self.journal.unwritable_reason())]
+        if pending:
+            self.log.info("journal writes again: its backlog is written", records=pending)
         self._jot(self.journal.holes_left_drilling, "drilling was under way when the journal could not write: "
                   "inspect it (cellctl hole inspect|skip|redo)")
         if not self.journal.writable:
-            return [f"journal: {self.journal.unwritable_reason()}"]
+            return [str(self.journal.unwritable_reason())]
         self._journal_outage = False
         return []
 
@@ -496,7 +498,7 @@ class CellController:
         self._journal_outage = True
         if not self._journal_fault_sent and not self._closing and self.state != "fault":
             self._journal_fault_sent = True
-            self.send("fault_detected", device="journal", reason=f"journal: {exc}")
+            self.send("fault_detected", device="journal", reason=str(exc))  # it names the journal's file
 
     def _journal_recoveries(self) -> None:
         """What the drivers cleared on their own (``recoveries``) goes to the journal and the log."""
@@ -904,8 +906,9 @@ class CellController:
             self._journal_recoveries()
             leaf = self.chart.leaf
             if not self.journal.writable:  # the probe: the oldest waiting records, one transaction
+                pending = self.journal.backlog_info()["pending"]
                 if self.journal.flush():
-                    self.log.info("journal writes again: its backlog is written")
+                    self.log.info("journal writes again: its backlog is written", records=pending)
                 elif leaf not in ("fault", "starting") and not self._closing:
                     self._arm_ready = False  # as for a device fault: raised once, cleared by reset
                     fault = self.supervisor.journal_fault()

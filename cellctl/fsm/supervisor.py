@@ -142,13 +142,12 @@ class DeviceSupervisor:
         """The journal cannot write (its records wait in memory), or None."""
         if self.journal is None or self.journal.writable:
             return None
-        return DeviceFaulted("journal", self.journal.unwritable_reason())
+        return DeviceFaulted("journal", self.journal.unwritable_reason(named=False))
 
     def cause(self) -> str | None:
         """Why the cell cannot run now (the operator's words), or None when every device is ready."""
-        journal = self.journal_fault()
-        if journal is not None:
-            return journal.why
+        if self.journal is not None and not self.journal.writable:
+            return self.journal.unwritable_reason()
         for name, dev in self.tools().items():
             if not dev.health.connected:
                 return f"the {name} unit is not connected ({dev.health.fault or 'no link'})"

@@ -21,7 +21,7 @@ import tempfile
 import time
 from collections import deque
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from cellctl.foundation.logging import get_logger
 
@@ -35,8 +35,11 @@ class JobReports:
     """Subscribes to the controller's bus and writes each ended job's report under ``reports_dir``."""
 
     def __init__(self, bus: Any, journal_path: str | Path, reports_dir: str | Path | None = None, *,
-                 timeout_s: float = 120.0, max_queue: int = 16, command: list[str] | None = None):
+                 timeout_s: float = 120.0, max_queue: int = 16, command: list[str] | None = None,
+                 journal_ready: Callable[[], bool] | None = None):
         self.bus = bus
+        #: False while the journal's records wait in memory (its disk full): a report waits for them
+        self.journal_ready = journal_ready
         self.journal_path = Path(journal_path)
         self.reports_dir = Path(reports_dir) if reports_dir is not None else self.journal_path.parent / "reports"
         self.timeout_s = timeout_s
@@ -104,6 +107,8 @@ class JobReports:
             await self._wake.wait()
             self._wake.clear()
             while self._queue:
+                while self.journal_ready is not None and not self.journal_ready():
+                    await asyncio.sleep(10 * self.poll_s)  # the job's rows are not all in the file yet
                 job = self._queue.popleft()
                 try:
                     await self._write(job)

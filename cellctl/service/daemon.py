@@ -321,7 +321,8 @@ class Daemon:
         api = OperatorApi(controller, self.journal, self.cfg.api, extra_status=self._extra_status)
         from cellctl.report.hook import JobReports
 
-        reports = JobReports(controller.bus, self.journal.path)  # each job's report, in a subprocess at its end
+        # each job's report, in a subprocess at its end (once the journal holds all its rows)
+        reports = JobReports(controller.bus, self.journal.path, journal_ready=lambda: self.journal.writable)
         monitor = loop.create_task(self.monitor.run(self._tick), name="loop-monitor")
         code = EXIT_OK
         opcua = None
