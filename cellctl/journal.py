@@ -151,8 +151,9 @@ HOLE_STATES = ("planned", "aligned", "inserted", "clamped", "drilling", "drilled
 MAX_BACKLOG_RECORDS = 10_000
 #: and their size (SQL text and arguments; a trace counts its JSON)
 MAX_BACKLOG_BYTES = 16 * 1024 * 1024
-#: the records one :meth:`Journal.flush` commits in one transaction (one fsync on the event loop)
+#: the records (and bytes) one :meth:`Journal.flush` commits in one transaction (one fsync on the event loop)
 FLUSH_BATCH = 256
+FLUSH_BYTES = 1024 * 1024
 
 #: SQLite primary result codes of a write the disk or the OS refused (FULL, IOERR_*, READONLY_*, CANTOPEN)
 _WRITE_FAILURES = {13, 10, 8, 14}
@@ -266,6 +267,7 @@ class Journal:
         self._lost: dict[str, int] = {}  # records not kept (backlog full), by kind
         self._error: str | None = None
         self._since: float | None = None
+        self._probe_failed = False  # the last flush failed on the disk
         #: records SQLite refused when the backlog was written (not a disk failure): what, and why
         self.rejected: list[tuple[str, str]] = []
         try:
@@ -325,8 +327,24 @@ class Journal:
     def pragma(self, name: str) -> Any:
         return self._db.execute(f"PRAGMA {name}").fetchone()[0]
 
-    def close(self) -> None:
+    def close(self) -> list[dict[str, Any]]:
+        """Write what waits (if the disk lets it) and close; returns the records that could not be written
+        (what, when, their statements) — the daemon logs them, the last place they can go."""
+        left: list[dict[str, Any]] = []
+        try:
+            self.flush_all()
+        except sqlite3.Error:
+            pass
+        for rec in self._backlog:
+            try:
+                statements = rec.build()[0]
+            except Exception as exc:  # noqa: BLE001 — said as such
+                statements = [(f"(cannot be built: {exc!r})", ())]
+            left.append({"what": rec.what, "t": rec.t, "statements": [[sql, list(args)] for sql, args in statements]})
+        if self._lost:
+            left.append({"what": "not kept (backlog full)", "t": time.time(), "statements": [], "count": dict(self._lost)})
         self._db.close()
+        return left
 
     # -- writing -------------------------------------------------------------------------------------
 
@@ -429,12 +447,28 @@ class Journal:
                 "since": self._since, "not_kept": dict(self._lost), "rejected": len(self.rejected)}
 
     def flush(self, max_records: int = FLUSH_BATCH) -> bool:
-        """Commit up to ``max_records`` waiting records, in order, in one transaction; True when nothing waits.
-        A failure on the disk leaves them all waiting (cheap: one failed commit).  A record SQLite refuses
-        for another reason (it can never be written) is set aside in :attr:`rejected`, the others go on."""
+        """Commit up to ``max_records`` waiting records (and :data:`FLUSH_BYTES`), in order, in one
+        transaction; True when nothing waits.  A failure on the disk leaves them all waiting, and the next
+        call first probes with the oldest record alone (one small failed commit while the disk stays full).
+        A record SQLite refuses for another reason (it can never be written) is set aside in
+        :attr:`rejected`, the others go on."""
         if not self._backlog and not self._lost:
             return True
-        batch = self._backlog[:max_records]
+        if self._probe_failed:  # the disk refused the last time: probe cheaply, with the oldest record alone
+            self._commit_batch(1)
+            if self._probe_failed:
+                return False
+        return self._commit_batch(max_records)
+
+    def _commit_batch(self, max_records: int) -> bool:
+        """One transaction of the oldest waiting records; True when nothing waits after it."""
+        if not self._backlog and not self._lost:
+            return True
+        n, size = 0, 0
+        while n < min(max_records, len(self._backlog)) and (n == 0 or size + self._backlog[n].size <= FLUSH_BYTES):
+            size += self._backlog[n].size
+            n += 1
+        batch = self._backlog[:n]
         rejected: list[tuple[_Pending, str]] = []
         try:
             self._db.execute("BEGIN IMMEDIATE")
@@ -448,6 +482,9 @@ class Journal:
                         raise
                     self._db.execute(f"ROLLBACK TO r{i}")
                     rejected.append((rec, str(exc)))
+                except Exception as exc:  # noqa: BLE001 — a record that cannot be built must not block the rest
+                    self._db.execute(f"ROLLBACK TO r{i}")
+                    rejected.append((rec, f"{type(exc).__name__}: {exc}"))
                 self._db.execute(f"RELEASE r{i}")
             done_all = len(batch) == len(self._backlog)
             if done_all and self._lost:  # what was not kept is journalled itself, with the rest
@@ -461,7 +498,12 @@ class Journal:
             if not _is_write_failure(exc):
                 raise
             self._error = _describe(exc)
+            self._probe_failed = True
             return False
+        except BaseException:
+            self._rollback()
+            raise
+        self._probe_failed = False
         del self._backlog[:len(batch)]
         self._backlog_bytes = sum(r.size for r in self._backlog)
         self.rejected.extend((r.what, why) for r, why in rejected)
@@ -472,13 +514,18 @@ class Journal:
             return True
         return False
 
+    @property
+    def probe_failed(self) -> bool:
+        """The last :meth:`flush` failed on the disk (records wait; the next one probes with one)."""
+        return self._probe_failed
+
     def flush_all(self) -> bool:
-        """:meth:`flush` until nothing waits or the disk refuses; True when nothing waits."""
+        """:meth:`flush` until nothing waits or the disk refuses; True when nothing waits (on an event loop,
+        flush batch by batch instead, yielding between them)."""
         while self._backlog or self._lost:
-            before = len(self._backlog)
             if self.flush():
                 return True
-            if len(self._backlog) == before:
+            if self._probe_failed:
                 return False
         return True
 

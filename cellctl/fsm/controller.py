@@ -434,7 +434,7 @@ class CellController:
         Returns what could not be recovered (device: why); the arm's own reconnect loop is left to run."""
         problems: list[str] = []
         if self._journal_outage or not self.journal.writable:
-            problems += self._recover_journal()
+            problems += await self._recover_journal()
         t = self.settings.tool_connect_timeout_s
         for name, dev in self.tools.items():
             try:
@@ -462,13 +462,15 @@ class CellController:
         self._journal_recoveries()
         return problems
 
-    def _recover_journal(self) -> list[str]:
+    async def _recover_journal(self) -> list[str]:
         """``reset`` after the journal could not write: its backlog written (a probe write that succeeds),
         then every hole left ``drilling`` made ``needs_inspection`` (a drill step the journal failed in may
         have left its row so; never drilled again without the operator).  What is still wrong, if anything."""
         pending = self.journal.backlog_info()["pending"]
-        if not self.journal.flush_all():
-            return [str(self.journal.unwritable_reason())]
+        while not self.journal.flush():  # a batch per transaction, the loop free between them
+            if self.journal.probe_failed:
+                return [str(self.journal.unwritable_reason())]
+            await asyncio.sleep(0)
         if pending:
             self.log.info("journal writes again: its backlog is written", records=pending)
         self._jot(self.journal.holes_left_drilling, "drilling was under way when the journal could not write: "
@@ -777,6 +779,8 @@ class CellController:
             return
         try:
             await b.safe_exit(interrupted)
+        except JournalUnwritable as exc:  # its devices are safe (each exit acts first, journals last): record waits
+            self.journal_failed(exc)
         except Exception as exc:  # noqa: BLE001 — a failing safe exit is logged and journalled, never hidden
             self.log.error("safe exit failed", state=b.state, error=repr(exc))
             self._jot(self.journal.record_fault, "controller", f"safe exit of {b.state} failed: {exc!r}", b.state,

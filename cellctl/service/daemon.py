@@ -402,7 +402,8 @@ def run_daemon(config_path: str | Path, options: DaemonOptions | None = None) ->
         try:
             return asyncio.run(Daemon(cfg, journal, path, options).run())
         finally:
-            journal.close()
+            for rec in journal.close():  # records its disk never took: the log is the last place they go
+                log.error("journal record not written before exit (its disk would not take it)", **rec)
     finally:
         lock.release()
 

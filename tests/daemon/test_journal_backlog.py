@@ -220,3 +220,14 @@ async def test_a_failed_command_record_in_idle_faults_the_cell_and_it_recovers_b
     await until(lambda: ctl.state == "idle", 5.0, "idle again")
     assert ctl.journal.writable and ctl.auto_resets == 1
     assert [c["method"] for c in ctl.journal.commands()][-2:] == ["home", "reset"]  # the record kept, then the reset
+
+
+def test_closing_with_records_still_waiting_returns_them_for_the_log(tmp_path):
+    j = Journal(tmp_path / "j.sqlite")
+    _readonly(j)
+    with pytest.raises(JournalUnwritable):
+        j.record_fault("drill", "stall", "job.hole.drilling", 3)
+    left = j.close()  # the daemon's last act: it logs these (stdout is journald's socket under systemd)
+    assert [r["what"] for r in left] == ["fault"] and "stall" in left[0]["statements"][0][1]
+    j = Journal(tmp_path / "j.sqlite")
+    assert j.close() == []
