@@ -913,13 +913,12 @@ class CellController:
                 pending = self.journal.backlog_info()["pending"]
                 if self.journal.flush():
                     self.log.info("journal writes again: its backlog is written", records=pending)
-                elif leaf not in ("fault", "starting") and not self._closing:
-                    self._arm_ready = False  # as for a device fault: raised once, cleared by reset
-                    fault = self.supervisor.journal_fault()
-                    if fault is not None and not self._journal_fault_sent:
+                elif leaf not in ("fault", "starting") and not self._closing and not self._journal_fault_sent:
+                    fault = self.supervisor.journal_fault()  # a write that failed where no one raised it
+                    if fault is not None:
                         self._journal_outage = self._journal_fault_sent = True
                         await self.chart.send("fault_detected", device=fault.device, reason=fault.reason)
-                    continue
+                        continue
             if leaf == "fault" and self._auto_recovery_due(time.monotonic()) and "reset" in self.chart.accepts():
                 self._fault_in_idle = False
                 self.auto_resets += 1

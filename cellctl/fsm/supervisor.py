@@ -136,10 +136,11 @@ class DeviceSupervisor:
                 age = h.data_age()
                 if age is not None and age > self.stale_after_s:
                     return DeviceFaulted(name, f"no state for {age:.2f} s")
-        return self.journal_fault()
+        return None
 
     def journal_fault(self) -> DeviceFaulted | None:
-        """The journal cannot write (its records wait in memory), or None."""
+        """The journal cannot write (its records wait in memory), or None.  Not part of :meth:`check`: the
+        controller raises it at the write that fails and probes the journal itself (its ``flush``)."""
         if self.journal is None or self.journal.writable:
             return None
         return DeviceFaulted("journal", self.journal.unwritable_reason(named=False))
