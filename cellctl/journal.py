@@ -23,7 +23,8 @@ record is kept, in order, in an in-memory backlog of at most :data:`MAX_BACKLOG_
 touching the disk (never written ahead of older ones); :meth:`Journal.flush` (the controller calls it at
 its supervision period, and ``reset`` until it succeeds) commits them in order.  A record past the bound
 is not kept: its :class:`JournalUnwritable` says so (``kept=False``), the count is journalled once the
-backlog is written, and the daemon refuses journalled commands while the backlog is full.  Rows keep the
+backlog is written; long before, the cell is in fault and takes no work (``start``, ``home``, ``resume``
+and hole decisions are refused while the journal cannot write).  Rows keep the
 ids they were given when first written (an insert that waits knows its id).  Reads answer from what is
 committed; :meth:`Journal.backlog_info` says what is pending.
 """
