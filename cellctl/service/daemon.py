@@ -322,7 +322,8 @@ class Daemon:
         api = OperatorApi(controller, self.journal, self.cfg.api, extra_status=self._extra_status)
         from cellctl.report.hook import JobReports
 
-        reports = JobReports(controller.bus, self.journal.path)  # each job's report, in a subprocess at its end
+        # each job's report, in a subprocess at its end (once the journal holds all its rows)
+        reports = JobReports(controller.bus, self.journal.path, journal_ready=lambda: self.journal.writable)
         monitor = loop.create_task(self.monitor.run(self._tick), name="loop-monitor")
         code = EXIT_OK
         opcua = None
@@ -402,7 +403,8 @@ def run_daemon(config_path: str | Path, options: DaemonOptions | None = None) ->
         try:
             return asyncio.run(Daemon(cfg, journal, path, options).run())
         finally:
-            journal.close()
+            for rec in journal.close():  # records its disk never took: the log is the last place they go
+                log.error("journal record not written before exit (its disk would not take it)", **rec)
     finally:
         lock.release()
 
