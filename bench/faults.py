@@ -200,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     tmp = Path(tempfile.mkdtemp(prefix="cellctl-faults-"))
     lock = threading.Lock()
     rigs_made = [0]
+    open_rigs: list[FaultRig] = []  # closed in the end whatever happens (a rig left up holds its ports)
     stop = threading.Event()
 
     def worker(k: int, share: list[tuple[int, object, object, object]]) -> None:
@@ -217,10 +218,14 @@ def main(argv: list[str] | None = None) -> int:
                             rigs_made[0] += 1
                             n = rigs_made[0]
                         rig = FaultRig(tmp / f"rig-{n}", with_camera=a.camera)
+                        with lock:
+                            open_rigs.append(rig)
                     try:
                         r = run_cell(rig, s, f, e, i, resume=not a.no_resume)
                     except (RigBroken, RuntimeError) as exc:
                         r = CellResult(s.name, f.name, True, failures=[f"{type(exc).__name__}: {exc}"])
+                        with lock:
+                            open_rigs.remove(rig)
                         rig.close()
                         rig = None
                 with lock:
@@ -232,6 +237,9 @@ def main(argv: list[str] | None = None) -> int:
                               f"{r.duration_s:.0f}s " + ("; ".join(r.failures) if r.failures else ""), flush=True)
         finally:
             if rig is not None:
+                with lock:
+                    if rig in open_rigs:
+                        open_rigs.remove(rig)
                 rig.close()
 
     indexed = [(i, s, f, e) for i, (s, f, e) in enumerate(todo)]
@@ -248,6 +256,11 @@ def main(argv: list[str] | None = None) -> int:
         for th in threads:
             th.join(300)
     finally:
+        for rig in list(open_rigs):  # a worker still in its cell after the interrupt
+            try:
+                rig.close()
+            except Exception:  # noqa: BLE001
+                pass
         order = {i: k for k, (i, *_rest) in enumerate(indexed)}
         results.sort(key=lambda r: next((order[i] for i, s, f, _ in indexed if s.name == r.state and f.name == r.fault), 0))
         meta = {"when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "duration_min": (time.monotonic() - t0) / 60,

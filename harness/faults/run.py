@@ -62,10 +62,10 @@ class CellResult:
 # == the faults ===========================================================================================
 
 def _disk_full(rig: FaultRig) -> None:
-    """The journal's files may not grow: RLIMIT_FSIZE of the daemon's process at their current size."""
-    files = [rig.tmp / n for n in ("journal.sqlite", "journal.sqlite-wal")]
-    limit = max((f.stat().st_size for f in files if f.exists()), default=0)
-    resource.prlimit(rig.daemon.proc.pid, resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
+    """No file of the daemon's process may be written: RLIMIT_FSIZE 0 (EFBIG, which SQLite reports as
+    SQLITE_IOERR_WRITE).  A limit at the journal's current size is not reliable: after a checkpoint SQLite
+    reuses the WAL's pages and dozens of commits still pass (tests/daemon/test_disk_full.py)."""
+    resource.prlimit(rig.daemon.proc.pid, resource.RLIMIT_FSIZE, (0, resource.RLIM_INFINITY))
 
 
 def _disk_freed(rig: FaultRig) -> None:
@@ -171,6 +171,10 @@ class _Phase:
         raise ValueError(f"unknown phase {p!r}")
 
 
+class NotReached(RuntimeError):
+    """The state was not reached: the job ended or faulted before it (nothing was injected yet)."""
+
+
 def _reach(rig: FaultRig, state: State, since: float, timeout: float) -> float:
     """Wait until the cell is in ``state`` at its phase; the monotonic time then."""
     deadline = time.monotonic() + timeout
@@ -183,13 +187,14 @@ def _reach(rig: FaultRig, state: State, since: float, timeout: float) -> float:
         if entered is not None:
             leaf = rig.watch.leaf or ""
             if not (leaf == state.leaf or leaf.endswith("." + state.leaf)):
-                raise RuntimeError(f"left {state.leaf} (now {leaf}) before its phase {state.phase} was seen")
+                raise NotReached(f"left {state.leaf} (now {leaf}) before its phase {state.phase} was seen")
             if phase.reached():
                 return time.monotonic()
-        if (rig.watch.leaf or "") in ("fault", "idle") and entered is None and rig.watch.first_after(since, ("job",)):
-            pass
+        elif rig.watch.first_after(since, ("fault",)) is not None:
+            e = rig.watch.first_after(since, ("fault",))
+            raise NotReached(f"the cell faulted before {state.name} ({e[2]})")
         time.sleep(0.005)
-    raise RuntimeError(f"{state.name} not reached in {timeout:g} s (last state {rig.watch.leaf})")
+    raise NotReached(f"{state.name} not reached in {timeout:g} s (last state {rig.watch.leaf})")
 
 
 def _wait_settled(rig: FaultRig, exp: Expected, since: float, timeout: float) -> tuple[str | None, float | None]:
@@ -222,7 +227,15 @@ def run_cell(rig: FaultRig, state: State, fault: Fault, exp: Expected | NotAppli
         return res
     t_cell = time.monotonic()
     try:
-        _run(rig, state, fault, exp, index, res, t_cell, resume, reach_timeout)
+        try:
+            _run(rig, state, fault, exp, index, res, t_cell, resume, reach_timeout)
+        except NotReached as exc:
+            # the cell faulted on its own before the fault was injected (a loaded host: a watchdog): said in
+            # the result, and the cell is run once more from idle
+            res.notes.append(f"first attempt: {exc}; robot messages {rig.ur('state').get('messages', [])[-3:]}")
+            res.way_back += rig.back_to_idle()
+            rig.clear_all_hooks()
+            _run(rig, state, fault, exp, index + 1000, res, time.monotonic(), resume, reach_timeout)
     except RigBroken:
         raise
     except Exception as exc:  # noqa: BLE001 — the cell failed; the rig is brought back for the next one
