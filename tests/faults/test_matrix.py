@@ -36,8 +36,10 @@ def test_the_fault_ends_safe_and_the_cell_comes_back(rig, state, fault):
     assert res.applicable
     assert res.passed, res.failures
     assert all(n == 1 for n in res.drilled.values()), res.drilled  # the fake's truth: none drilled twice
-    if exp.hole == ("needs_inspection",):  # drilling was under way: that hole waited for the operator
-        assert res.hole_state == "needs_inspection" and any(w.startswith("hole inspect") for w in res.way_back)
+    if exp.hole == ("needs_inspection",):  # drilling was under way: that hole waits for the operator
+        assert res.hole_state == "needs_inspection"
+        if not exp.completes:  # the job started again only once the operator had decided on it
+            assert any(w.startswith("hole inspect") for w in res.way_back), res.way_back
     if not exp.tool_auto_unwound:  # the crash left the tool in the hole: only the operator's unwind took it out
         assert "unwind" in res.way_back, res.way_back
     assert res.resumed == "completed", res.resumed
