@@ -75,7 +75,8 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
                 lines.append(f"| `{f.name}` | {sname} | · not applicable: {e.why} | | | | |")
             else:
                 lines.append(f"| `{f.name}` | {sname} | {' or '.join(e.settle).replace('*', 'the job ends')} | "
-                             f"{e.job} | {' or '.join(e.hole) if e.hole else '–'} | {'yes' if e.tool_auto_unwound else 'no: cellctl unwind'} | "
+                             f"{e.job} | {' or '.join(e.hole) if e.hole else '–'} | "
+                             f"{ {True: 'yes', False: 'no: cellctl unwind', None: 'either'}[e.tool_auto_unwound]} | "
                              f"{e.way_back} |")
     lines += ["", "## Time from the fault to the safe state (fakes' truth)", "",
               "Safe: the arm standing still, the feed not advancing and the spindle's run command off. "

@@ -126,7 +126,9 @@ class Expected:
     settle: tuple[str, ...]  #: the daemon state(s) it must settle in after the fault
     job: str  #: the job's journal status then (after a restart: the recovered job's)
     hole: tuple[str, ...] | None  #: the nutplate hole being drilled: its journal state(s) (None: none was)
-    tool_auto_unwound: bool  #: the tool is out of the hole without an operator (False: ``cellctl unwind``)
+    #: the tool is out of the hole without an operator (False: ``cellctl unwind``; None: either — the fault is
+    #: seen only after a watchdog's delay, by when the job may have put the tool in the hole)
+    tool_auto_unwound: bool | None
     way_back: str  #: what brings the cell back (said in the table)
     completes: bool = False  #: the job goes on to complete by itself (no fault: the operator resumes or nothing)
     notes: tuple[str, ...] = field(default_factory=tuple)
@@ -192,13 +194,17 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
     mandrel_down = fault.device == "mandrel"
     # the drill unit silent: its spindle and feed are unknown, so the clamp is held until it answers again
     drill_silent = fault.name in ("drill.comm_timeout", "drill.link_lost")
-    held = engaged and (mandrel_down or drill_silent)
+    held: bool | None = engaged and (mandrel_down or drill_silent)
+    if drill_silent and not engaged:
+        held = None  # seen after drill.link_timeout_s: by then the job may be in INSERT or CLAMP
     if drilling and fault.device in ("arm", "journal"):
         # the arm stands still while drilling and the journal is written at the cycle's ends: the cycle may
         # finish before the fault is seen (robot.state_timeout_s; the next write) — then the hole is drilled
         hole_after_fault = ("needs_inspection", "drilled")
-    return Expected(("fault",), "failed", hole_after_fault, not held,
-                    "clear the cause, reset" + ("; unwind once the unit is back" if held else ""))
+    return Expected(("fault",), "failed", hole_after_fault, None if held is None else not held,
+                    "clear the cause, reset" + ("; unwind once the unit is back" if held else
+                                                "; unwind if the tool went in before the fault was seen"
+                                                if held is None else ""))
 
 
 def cells(with_camera: bool = False) -> list[tuple[State, Fault, Expected | NotApplicable]]:

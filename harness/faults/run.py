@@ -291,11 +291,11 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
     tool = None
     while time.monotonic() < deadline:
         tool = (rig.status().get("interlock") or {}).get("tool")
-        if tool in (None, "free") or not exp.tool_auto_unwound:
+        if tool in (None, "free") or exp.tool_auto_unwound is not True:
             break
         time.sleep(0.1)
     res.notes.append(f"tool after the fault: {tool}")
-    if exp.tool_auto_unwound and tool not in (None, "free"):
+    if exp.tool_auto_unwound is True and tool not in (None, "free"):
         res.failures.append(f"the tool was left {tool} (expected it taken out of the hole automatically)")
     rec = rig.call("job", {"id": job_id})
     res.job_status = rec["status"]

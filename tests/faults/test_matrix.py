@@ -40,6 +40,6 @@ def test_the_fault_ends_safe_and_the_cell_comes_back(rig, state, fault):
         assert res.hole_state == "needs_inspection"
         if not exp.completes:  # the job started again only once the operator had decided on it
             assert any(w.startswith("hole inspect") for w in res.way_back), res.way_back
-    if not exp.tool_auto_unwound:  # the crash left the tool in the hole: only the operator's unwind took it out
+    if exp.tool_auto_unwound is False:  # the crash left the tool in the hole: only the operator's unwind took it out
         assert "unwind" in res.way_back, res.way_back
     assert res.resumed == "completed", res.resumed
