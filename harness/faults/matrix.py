@@ -195,8 +195,10 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
     # the drill unit silent: its spindle and feed are unknown, so the clamp is held until it answers again
     drill_silent = fault.name in ("drill.comm_timeout", "drill.link_lost")
     held: bool | None = engaged and (mandrel_down or drill_silent)
-    if drill_silent and not engaged:
-        held = None  # seen after drill.link_timeout_s: by then the job may be in INSERT or CLAMP
+    if (drill_silent or fault.name == "mandrel.heartbeat_lost") and not engaged:
+        # seen only after a watchdog (drill.link_timeout_s; mandrel heartbeat_misses × heartbeat_period_s):
+        # by then the job may have put the tool in the hole
+        held = None
     if drilling and fault.device in ("arm", "journal"):
         # the arm stands still while drilling and the journal is written at the cycle's ends: the cycle may
         # finish before the fault is seen (robot.state_timeout_s; the next write) — then the hole is drilled
