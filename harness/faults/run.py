@@ -297,18 +297,28 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
     res.notes.append(f"tool after the fault: {tool}")
     if exp.tool_auto_unwound is True and tool not in (None, "free"):
         res.failures.append(f"the tool was left {tool} (expected it taken out of the hole automatically)")
-    rec = rig.call("job", {"id": job_id})
-    res.job_status = rec["status"]
-    rows = {(h["ref"], h["side"]): h for h in rig.call("holes", {"workpiece": workpiece})["holes"]}
-    if any(h["state"] == "drilling" for h in rows.values()):
-        res.failures.append("a hole was left 'drilling' in the journal")
-    if drilling:
-        h = drilling[0]
-        res.hole_state = rows[(h["ref"], h["side"])]["state"]
-        if exp.hole is not None and res.hole_state not in exp.hole:
-            res.failures.append(f"hole {h['ref']}{h['side']:+d} is {res.hole_state}, expected {' or '.join(exp.hole)}")
-    if exp.job not in ("completed", "completed|failed") and res.job_status != exp.job and exp.settle != ("*",):
-        res.failures.append(f"job {res.job_status}, expected {exp.job}")
+    def journal_checks() -> None:
+        """The job's and the holes' journal states (what is committed)."""
+        rec = rig.call("job", {"id": job_id})
+        res.job_status = rec["status"]
+        rows = {(h["ref"], h["side"]): h for h in rig.call("holes", {"workpiece": workpiece})["holes"]}
+        if any(h["state"] == "drilling" for h in rows.values()):
+            res.failures.append("a hole was left 'drilling' in the journal")
+        if drilling:
+            h = drilling[0]
+            res.hole_state = rows[(h["ref"], h["side"])]["state"]
+            if exp.hole is not None and res.hole_state not in exp.hole:
+                res.failures.append(f"hole {h['ref']}{h['side']:+d} is {res.hole_state}, expected "
+                                    f"{' or '.join(exp.hole)}")
+        if exp.job not in ("completed", "completed|failed") and res.job_status != exp.job and exp.settle != ("*",):
+            res.failures.append(f"job {res.job_status}, expected {exp.job}")
+
+    # the journal cannot write (its disk full): what it holds is checked once the way back has written it
+    pending = bool(rig.call("job", {"id": job_id}).get("journal_pending"))
+    if pending:
+        res.notes.append("the journal's records waited in memory: checked after the way back")
+    else:
+        journal_checks()
 
     # -- the way back --------------------------------------------------------------------------------
     rig.clear_all_hooks()
@@ -331,6 +341,9 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
                     res.failures.append(f"resume refused for 30 s: {exc}")
                     break
                 time.sleep(0.3)
+    if pending:
+        res.way_back += rig.back_to_idle()  # reset: the backlog written, holes left drilling → needs_inspection
+        journal_checks()
     if exp.completes:
         end = _wait_idle_after_job(rig, 240.0)
         rec = rig.call("job", {"id": job_id})
