@@ -488,13 +488,15 @@ class DvEventCamera:
         timeout = float(self.config.connect_timeout_s)
         t0 = time.monotonic()
         try:  # the worker's interpreter start and imports are not the link's fault: separate allowance
-            await asyncio.wait_for(self._connecting.wait(), self.startup_timeout_s)
+            async with asyncio.timeout(self.startup_timeout_s):  # not wait_for: see next_batch
+                await self._connecting.wait()
         except asyncio.TimeoutError:
             await self._kill_worker(graceful=False)
             raise CameraTimeout(f"{self.health.name}: the camera worker process did not start within "
                                 f"{self.startup_timeout_s:g} s") from None
         try:
-            await asyncio.wait_for(self._connected.wait(), timeout)
+            async with asyncio.timeout(timeout):
+                await self._connected.wait()
         except asyncio.TimeoutError:
             await self._kill_worker(graceful=False)  # stuck in dv's constructor: only a kill ends it
             err = self._open_error
@@ -560,8 +562,10 @@ class DvEventCamera:
         if self._queue is None:
             raise CameraFault(f"{self.health.name}: not open")
         try:
-            item = await asyncio.wait_for(self._queue.get(), timeout) if timeout is not None else \
-                await self._queue.get()
+            # not asyncio.wait_for: Python 3.11's returns the result and swallows a cancellation that comes
+            # as the item arrives (gh-86296) — a step cancelled by a fault would read on
+            async with asyncio.timeout(timeout):
+                item = await self._queue.get()
         except asyncio.TimeoutError:
             return None
         if isinstance(item, BaseException):

@@ -392,7 +392,8 @@ class ModbusDrillUnit:
         remaining = deadline - time.monotonic()
         if remaining > 0:
             try:
-                await asyncio.wait_for(ev.wait(), remaining)
+                async with asyncio.timeout(remaining):  # not wait_for: 3.11's can swallow a cancellation
+                    await ev.wait()
             except asyncio.TimeoutError:
                 pass
         return self._status

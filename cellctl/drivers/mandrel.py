@@ -399,7 +399,8 @@ class CanopenMandrel:
                                     f"{timeout:.1f} s (mandrel.connect_timeout_s)")
             ev = self._tick
             try:
-                await asyncio.wait_for(ev.wait(), remaining)
+                async with asyncio.timeout(remaining):  # not wait_for: 3.11's can swallow a cancellation
+                    await ev.wait()
             except asyncio.TimeoutError:
                 pass
 
@@ -421,7 +422,8 @@ class CanopenMandrel:
                 raise DeviceTimeout(f"{self.name}: {what} not reached within {timeout:.2f} s ({desc})")
             ev = self._tick
             try:
-                await asyncio.wait_for(ev.wait(), remaining)
+                async with asyncio.timeout(remaining):  # not wait_for: 3.11's can swallow a cancellation
+                    await ev.wait()
             except asyncio.TimeoutError:
                 pass
 

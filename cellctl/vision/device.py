@@ -128,7 +128,8 @@ class SupervisedCamera:
                 if left is not None and left <= 0:
                     return None
                 try:
-                    await asyncio.wait_for(self._cond.wait(), left)
+                    async with asyncio.timeout(left):  # not wait_for: 3.11's can swallow a cancellation
+                        await self._cond.wait()
                 except asyncio.TimeoutError:
                     return None
             return self._buf.popleft()

@@ -523,7 +523,8 @@ class HoleTrack:
     async def wait_found(self, timeout: float | None = None) -> TrackEstimate:
         """Wait until the hole is acquired (phase ``tracking``); TrackFault on a fault or timeout."""
         try:
-            await asyncio.wait_for(self._found.wait(), timeout)
+            async with asyncio.timeout(timeout):  # not wait_for: 3.11's can swallow a cancellation
+                await self._found.wait()
         except asyncio.TimeoutError:
             raise TrackFault(f"track: hole {self.hole} not found within {timeout:g} s") from None
         if self._fault is not None:
