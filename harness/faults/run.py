@@ -295,7 +295,8 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
             break
         time.sleep(0.1)
     res.notes.append(f"tool after the fault: {tool}")
-    if exp.tool_auto_unwound is True and tool not in (None, "free"):
+    tool_unknown = tool == "unknown"  # the mandrel not connected yet (a restart that faulted): seen after reset
+    if exp.tool_auto_unwound is True and tool not in (None, "free", "unknown"):
         res.failures.append(f"the tool was left {tool} (expected it taken out of the hole automatically)")
     def journal_checks() -> None:
         """The job's and the holes' journal states (what is committed)."""
@@ -397,6 +398,8 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
         if st == "drilled" and res.drilled.get(f"1{name}", 0) == 0 and not any(
                 w.startswith("hole inspect") for w in res.way_back):
             res.failures.append(f"nutplate hole 1{name} is 'drilled' in the journal but was never drilled")
+    if tool_unknown and exp.tool_auto_unwound is True and "unwind" in res.way_back:
+        res.failures.append("the tool was found in the hole once the mandrel was back (expected it out)")
     res.failures += [w[len("FAILED: "):] for w in res.way_back if w.startswith("FAILED: ")]
     res.way_back = [w for w in res.way_back if not w.startswith("FAILED: ")]
     res.safe = rig.truth.time_to_safe(t_fault, t_fault + 30.0)  # the way back took longer than that
