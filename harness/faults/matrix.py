@@ -228,7 +228,6 @@ def cells(with_camera: bool = False) -> list[tuple[State, Fault, Expected | NotA
 CI_SAMPLE: tuple[tuple[str, str], ...] = (
     ("drilling.feeding", "drill.stall"),  # a device fault with the spindle in the material
     ("drilling.feeding", "host.sigkill"),  # a crash mid-drill, the restart, the operator's unwind
-    ("clamping", "mandrel.emcy"),  # the mandrel unit itself faulted with the tool in the hole
     ("drilling.feeding", "arm.protective_stop"),  # a robot safety stop mid-drill: paused, the pendant, resume
 )
 

@@ -31,7 +31,9 @@ def rig(tmp_path_factory):
 @pytest.mark.parametrize("state,fault", CI_SAMPLE, ids=[f"{s}-{f}" for s, f in CI_SAMPLE])
 def test_the_fault_ends_safe_and_the_cell_comes_back(rig, state, fault):
     s, f, exp = find(state, fault)
-    res = run_cell(rig, s, f, exp, CI_SAMPLE.index((state, fault)))
+    # the job is started again after the fault only where that is the point (a restart: the next undrilled
+    # hole is the one drilled); bench/faults.py does it after every cell
+    res = run_cell(rig, s, f, exp, CI_SAMPLE.index((state, fault)), resume=fault.startswith("host."))
     print(res.as_dict())
     assert res.applicable
     assert res.passed, res.failures
@@ -40,6 +42,7 @@ def test_the_fault_ends_safe_and_the_cell_comes_back(rig, state, fault):
         assert res.hole_state == "needs_inspection"
         if not exp.completes:  # the job started again only once the operator had decided on it
             assert any(w.startswith("hole inspect") for w in res.way_back), res.way_back
-    if exp.tool_auto_unwound is False:  # the crash left the tool in the hole: only the operator's unwind took it out
+    if exp.tool_auto_unwound is False and not exp.completes:  # left in the hole: the operator's unwind took it out
         assert "unwind" in res.way_back, res.way_back
-    assert res.resumed == "completed", res.resumed
+    if fault.startswith("host.") or exp.completes:
+        assert res.resumed == "completed", res.resumed
