@@ -83,7 +83,7 @@ class FaultRig:
         # the watchdogs loosened as far as a loaded shared host needs (harness.demo.LOADED_HOST), except the
         # drill unit's own comm watchdog — what stops the spindle when the daemon dies: 3 s here (8 s in
         # LOADED_HOST, 0.5 s in config/cell.yaml), above the 500 ms host stall the matrix injects
-        _merge(ov, {"drill": {"comm_timeout_ms": 3000, "link_timeout_s": 1.0}})  # LOADED_HOST: 5 s
+        _merge(ov, {"drill": {"comm_timeout_ms": 3000}})  # its link watchdog stays LOADED_HOST's 5 s (1 s faulted spuriously at load 9)
         _merge(ov, overrides or {})
         self.cell = DrillCell(tmp, host=free_loopback_host(), can_port=free_port(), overrides=ov,
                               with_camera=with_camera)
