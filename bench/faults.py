@@ -39,8 +39,9 @@ def _pct(xs: list[float], q: float) -> float:
 
 def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
     by = {(r.state, r.fault): r for r in results}
-    states = [s.name for s in STATES + BOUNDARIES if any(r.state == s.name for r in results)]
-    faults = [f.name for f in FAULTS if any(r.fault == f.name for r in results)]
+    cam = bool(meta.get("camera"))
+    states = [s.name for s in STATES + BOUNDARIES if cam or not s.camera]  # every row and column of the rig,
+    faults = [f.name for f in FAULTS if cam or f.device != "camera"]  # blank where a cell did not run
     run = [r for r in results if r.applicable]
     passed = [r for r in run if r.passed]
     lines = ["# The fault matrix of the drilling job", "",
@@ -50,14 +51,24 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
              "sees. The expected outcomes are the table `harness.faults.matrix.expected`.", "",
              f"Run: {meta['when']}; {meta['duration_min']:.1f} min in all, load {meta['load']}; "
              f"{len(run)} cells run, **{len(passed)} passed**, {len(results) - len(run)} not applicable.", "",
-             "Legend: ✓ passed, ✗ failed (the failures are listed below), · not applicable (why below).", "",
+             "Legend: ✓ passed, ✗ failed (the failures are listed below), · not applicable (why below), blank: not run, "
+             "– no such cell (at a state's boundary only the operator's commands are injected).",
+             ""]
+    total = sum(1 for *_, e in cells(bool(meta.get("camera"))) if not isinstance(e, NotApplicable))
+    if len(run) < total:
+        lines += [f"**Not complete: {len(run)} of the {total} applicable cells of the "
+                  f"{'camera' if meta.get('camera') else 'nominal'} rig ran** (the run was stopped for time; the "
+                  "blank cells did not run).", ""]
+    lines += [
              "| state | " + " | ".join(f"`{f}`" for f in faults) + " |",
              "|---|" + "---|" * len(faults)]
+    exists = {(c[0].name, c[1].name) for c in cells(cam)}
     for s in states:
         row = []
         for f in faults:
             r = by.get((s, f))
-            row.append(" " if r is None else "·" if not r.applicable else "✓" if r.passed else "✗")
+            row.append("–" if (s, f) not in exists else " " if r is None else "·" if not r.applicable else
+                       "✓" if r.passed else "✗")
         lines.append(f"| {s} | " + " | ".join(row) + " |")
     lines += ["", "## What each fault must lead to (`harness.faults.matrix.expected`)", "",
               "In a state with the tool out (approaching) and with the spindle in the material (drilling.feeding):", "",
@@ -155,8 +166,11 @@ def _table_from(a: argparse.Namespace) -> int:
     order = {(s.name, f.name): i for i, (s, f, _) in enumerate(cells(True))}
     results = sorted(cellmap.values(), key=lambda r: order.get((r.state, r.fault), 1 << 30))
     meta = {"when": "; ".join(f"{m['when']} ({m['cells']} cells, {m['duration_min']:.0f} min, load {m['load']}, "
-                               f"{'camera rig' if m.get('camera') else 'nominal rig'}, {m.get('commit')})" for m in metas),
-            "duration_min": sum(m["duration_min"] for m in metas), "load": "see each part"}
+                               f"{m.get('parallel', 1)} rig(s) side by side, "
+                               f"{'camera rig' if m.get('camera') else 'nominal rig'}, commit {m.get('commit')})"
+                               for m in metas),
+            "duration_min": sum(m["duration_min"] for m in metas), "load": "see each part",
+            "camera": any(m.get("camera") for m in metas)}
     write_table(results, Path(a.out or REPO / "docs" / "faults.md"), meta)
     print(f"{sum(r.passed for r in results)}/{sum(r.applicable for r in results)} cells passed; table in "
           f"{a.out or REPO / 'docs' / 'faults.md'}")
