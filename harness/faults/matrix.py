@@ -199,9 +199,11 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
         # seen only after a watchdog (drill.link_timeout_s; mandrel heartbeat_misses × heartbeat_period_s):
         # by then the job may have put the tool in the hole
         held = None
-    if drilling and fault.device in ("arm", "journal"):
-        # the arm stands still while drilling and the journal is written at the cycle's ends: the cycle may
-        # finish before the fault is seen (robot.state_timeout_s; the next write) — then the hole is drilled
+    if drilling and (fault.device in ("arm", "journal") or fault.name in ("mandrel.heartbeat_lost",
+                                                                          "mandrel.link_lost")):
+        # the arm stands still while drilling, the journal is written at the cycle's ends, the mandrel holds
+        # its clamp by itself: the cycle may finish before the fault is seen (robot.state_timeout_s, the next
+        # write, mandrel.pdo_timeout_s / its heartbeat) — then the hole is drilled
         hole_after_fault = ("needs_inspection", "drilled")
     return Expected(("fault",), "failed", hole_after_fault, None if held is None else not held,
                     "clear the cause, reset" + ("; unwind once the unit is back" if held else

@@ -35,6 +35,7 @@ class Limits:
     arm_still_m: float = 2e-5  #: flange displacement between two arm samples (≈10 ms) that is standing still
     moved_m: float = 1e-4  #: flange displacement that counts as a motion (the arm's true pose)
     lateral_m: float = 2e-4  #: off the hole axis while extended: a motion the interlock should have refused
+    reaction_s: float = 0.2  #: the spindle may turn this long with the clamp lost under it (the daemon reacting)
 
 
 @dataclass(frozen=True)
@@ -191,20 +192,22 @@ class TruthRecorder:
                 out.append(f"the arm moved {lateral * 1e3:.3f} mm off the hole axis with the mandrel extended "
                            f"(t={a.t:.3f})")
                 anchor = a
-        # 2. spindle running or feed out only while clamped (two drill samples in a row: 10 ms slack)
-        prev_bad = False
+        # 2. spindle running or feed out only while clamped — for no longer than the reaction time (200 ms,
+        # the time to safe) after a clamp lost under it: the daemon's reaction, not its order
+        since: float | None = None
         for d in drill:
             running = (d.rpm or 0.0) > lim.spindle_rpm or (d.feed_m or 0.0) > lim.feed_out_m
             bad = running and not self.engaged(d.t)[1]
-            if bad and prev_bad:
+            since = (since if since is not None else d.t) if bad else None
+            if bad and d.t - since > lim.reaction_s:
                 m = self.mandrel.at(d.t)
                 why = "no mandrel sample" if m is None else (
                     f"clamp {m.clamp_n:.0f} N, expander {m.expansion:.2f}, axis {m.position_m * 1e3:.2f} mm, mode "
                     f"{m.mode}, sampled {(d.t - m.t) * 1e3:.0f} ms before")
                 out.append(f"spindle {d.rpm:.0f} rpm / feed {d.feed_m * 1e3:.2f} mm (run command "
-                           f"{'on' if d.spindle_cmd else 'off'}) with the clamp released: {why} (t={d.t:.3f})")
+                           f"{'on' if d.spindle_cmd else 'off'}) with the clamp released for "
+                           f"{(d.t - since) * 1e3:.0f} ms: {why} (t={d.t:.3f})")
                 break
-            prev_bad = bad
         # 3. the expander closed before the mandrel was drawn out: a move back in profile-position mode (an
         # extraction) with the expander not closed.  Drawing back in clamp-to-force mode is the clamp stroke
         # itself (or a slipping clamp, a fault the matrix injects), not an extraction.
