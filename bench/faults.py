@@ -182,6 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--states", nargs="*")
     ap.add_argument("--faults", nargs="*")
     ap.add_argument("--skip", nargs="*", help="faults (names or prefixes) not to run")
+    ap.add_argument("--cells", nargs="*", metavar="STATE/FAULT", help="exactly these cells")
     ap.add_argument("--camera", action="store_true", help="the camera's states and faults (vision job; slow)")
     ap.add_argument("--rigs", type=int, default=1, help="fake cells run side by side (each its own daemon)")
     ap.add_argument("--no-resume", action="store_true", help="do not start the job again after a fault")
@@ -191,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="the table (default: docs/faults.md for the whole matrix, else a temp file)")
     ap.add_argument("--json", help="the raw results (default: beside the table, .json)")
     a = ap.parse_args(argv)
-    whole = not a.states and not a.faults and not a.skip
+    whole = not a.states and not a.faults and not a.skip and not a.cells
     if a.out is None:
         a.out = str(REPO / "docs" / "faults.md") if whole and not a.no_resume else tempfile.mktemp(
             prefix="faults-", suffix=".md")
@@ -201,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.table_from:
         return _table_from(a)
     todo = [(s, f, e) for s, f, e in cells(a.camera) if _pick(s.name, a.states) and _pick(f.name, a.faults)
-            and not (a.skip and _pick(f.name, a.skip))]
+            and not (a.skip and _pick(f.name, a.skip)) and (not a.cells or f"{s.name}/{f.name}" in a.cells)]
     import os
     import signal
 

@@ -199,8 +199,11 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
         # seen only after a watchdog (drill.link_timeout_s; mandrel heartbeat_misses × heartbeat_period_s):
         # by then the job may have put the tool in the hole
         held = None
+    late_in_cycle = state.name in ("drilling.breakthrough", "drilling.feed_back")
     if drilling and (fault.device in ("arm", "journal") or fault.name in ("mandrel.heartbeat_lost",
-                                                                          "mandrel.link_lost")):
+                                                                          "mandrel.link_lost")
+                     or (fault.name == "drill.overcurrent" and late_in_cycle)):
+        # (a blunt drill draws its current cutting: past the breakthrough it may trip only at the next hole)
         # the arm stands still while drilling, the journal is written at the cycle's ends, the mandrel holds
         # its clamp by itself: the cycle may finish before the fault is seen (robot.state_timeout_s, the next
         # write, mandrel.pdo_timeout_s / its heartbeat) — then the hole is drilled
