@@ -194,9 +194,14 @@ class TruthRecorder:
                 anchor = a
         # 2. spindle running or feed out only while clamped — for no longer than the reaction time (200 ms,
         # the time to safe) after a clamp lost under it: the daemon's reaction, not its order
+        # The daemon's orders count — the spindle's run command, the feed advancing — not a spindle coasting
+        # down with its command off (a 6000 rpm spindle needs ~0.3 s: the unit's physics)
         since: float | None = None
+        last_feed: float | None = None
         for d in drill:
-            running = (d.rpm or 0.0) > lim.spindle_rpm or (d.feed_m or 0.0) > lim.feed_out_m
+            advancing = last_feed is not None and (d.feed_m or 0.0) > last_feed + 2e-5
+            last_feed = d.feed_m or 0.0
+            running = bool(d.spindle_cmd) or advancing
             bad = running and not self.engaged(d.t)[1]
             since = (since if since is not None else d.t) if bad else None
             if bad and d.t - since > lim.reaction_s:
