@@ -5,8 +5,10 @@
 faults with ``--camera``, on the fake cell with the camera and the vision job) on one fake cell kept up
 across cells (rebuilt when a cell cannot bring it back), prints each cell's result as it ends, and writes
 ``docs/faults.md`` (the table, the time-to-safe distribution per fault class, the holes drilled twice or
-skipped silently) and the raw results as JSON.  ``--states`` / ``--faults`` run a part (names or
-prefixes).  The fakes' ground truth scores the cells; the daemon never sees it.
+skipped silently) and the raw results as JSON (``bench/out/faults.json``).  ``--states`` / ``--faults``
+(names or prefixes), ``--skip`` and ``--cells STATE/FAULT …`` run a part (its table goes to a temp file unless
+``--out``); ``--table-from A.json B.json`` writes the table from parts run separately.  ``--rigs`` (2) fake
+cells run side by side.  The fakes' ground truth scores the cells; the daemon never sees it.
 """
 
 from __future__ import annotations
@@ -184,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip", nargs="*", help="faults (names or prefixes) not to run")
     ap.add_argument("--cells", nargs="*", metavar="STATE/FAULT", help="exactly these cells")
     ap.add_argument("--camera", action="store_true", help="the camera's states and faults (vision job; slow)")
-    ap.add_argument("--rigs", type=int, default=1, help="fake cells run side by side (each its own daemon)")
+    ap.add_argument("--rigs", type=int, default=2, help="fake cells run side by side (each its own daemon)")
     ap.add_argument("--no-resume", action="store_true", help="do not start the job again after a fault")
     ap.add_argument("--table-from", nargs="*", metavar="JSON",
                     help="write the table from these results files (parts of the matrix; a later file's cell "

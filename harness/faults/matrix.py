@@ -203,9 +203,9 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
     if drilling and (fault.device in ("arm", "journal") or fault.name in ("mandrel.heartbeat_lost",
                                                                           "mandrel.link_lost")
                      or (fault.name == "drill.overcurrent" and late_in_cycle)):
-        # (a blunt drill draws its current cutting: past the breakthrough it may trip only at the next hole)
         # the arm stands still while drilling, the journal is written at the cycle's ends, the mandrel holds
-        # its clamp by itself: the cycle may finish before the fault is seen (robot.state_timeout_s, the next
+        # its clamp by itself, a blunt drill draws its current cutting (past the breakthrough it trips only at
+        # the next hole): the cycle may finish before the fault is seen (robot.state_timeout_s, the next
         # write, mandrel.pdo_timeout_s / its heartbeat) — then the hole is drilled
         hole_after_fault = ("needs_inspection", "drilled")
     return Expected(("fault",), "failed", hole_after_fault, None if held is None else not held,

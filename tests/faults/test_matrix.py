@@ -33,16 +33,17 @@ def test_the_fault_ends_safe_and_the_cell_comes_back(rig, state, fault):
     s, f, exp = find(state, fault)
     # the job is started again after the fault only where that is the point (a restart: the next undrilled
     # hole is the one drilled); bench/faults.py does it after every cell
-    res = run_cell(rig, s, f, exp, CI_SAMPLE.index((state, fault)), resume=fault.startswith("host."))
+    again = fault.startswith("host.")
+    res = run_cell(rig, s, f, exp, CI_SAMPLE.index((state, fault)), resume=again)
     print(res.as_dict())
     assert res.applicable
     assert res.passed, res.failures
     assert all(n == 1 for n in res.drilled.values()), res.drilled  # the fake's truth: none drilled twice
     if exp.hole == ("needs_inspection",):  # drilling was under way: that hole waits for the operator
         assert res.hole_state == "needs_inspection"
-        if not exp.completes:  # the job started again only once the operator had decided on it
+        if again and not exp.completes:  # the job started again only once the operator had decided on it
             assert any(w.startswith("hole inspect") for w in res.way_back), res.way_back
     if exp.tool_auto_unwound is False and not exp.completes:  # left in the hole: the operator's unwind took it out
         assert "unwind" in res.way_back, res.way_back
-    if fault.startswith("host.") or exp.completes:
+    if again or exp.completes:
         assert res.resumed == "completed", res.resumed
