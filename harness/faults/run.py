@@ -16,7 +16,7 @@ from typing import Any, Callable
 
 import yaml
 
-from harness.faults.matrix import Expected, Fault, NotApplicable, State
+from harness.faults.matrix import STATES, Expected, Fault, NotApplicable, State
 from harness.faults.rig import FaultRig, RigBroken
 
 __all__ = ["CellResult", "run_cell", "matrix_job", "INJECT", "CLEAR"]
@@ -266,7 +266,7 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
     start = rig.call("start", {"job": job, "source": f"fault matrix cell {index}"})
     job_id = start["job_id"]
     if state.name == "paused":
-        _reach(rig, next(s for s in _states() if s.name == "approaching"), since, reach_timeout)
+        _reach(rig, next(s for s in STATES if s.name == "approaching"), since, reach_timeout)
         rig.call("pause")
         since = time.monotonic()
     t_in = _reach(rig, state, since, reach_timeout)
@@ -406,9 +406,3 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
     res.failures += rig.truth.violations(t_cell, time.monotonic())
     if res.failures:
         res.notes.append(f"robot messages: {rig.ur('state').get('messages', [])[-5:]}")
-
-
-def _states():
-    from harness.faults.matrix import STATES
-
-    return STATES
