@@ -91,23 +91,7 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
                              f"{e.job} | {' or '.join(e.hole) if e.hole else '–'} | "
                              f"{ {True: 'yes', False: 'no: cellctl unwind', None: 'either'}[e.tool_auto_unwound]} | "
                              f"{e.way_back} |")
-    lines += ["", "## Time from the fault to the safe state (fakes' truth)", "",
-              "Safe: the arm standing still, the feed not advancing and the spindle's run command off. "
-              "Per fault class, over the cells where the fault stops the work (not the operator's pause/stop, "
-              "which finish the step by design).", "",
-              "| class | cells | median ms | p99 ms | max ms | spindle spun down, median ms |", "|---|---|---|---|---|---|"]
-    classes: dict[str, list[CellResult]] = {}
-    for r in run:
-        if r.fault in ("operator.pause", "operator.stop", "host.loop_stall") or r.fault.endswith("no_breakthrough"):
-            continue
-        classes.setdefault(r.fault.split(".")[0], []).append(r)
-    for k, rs in classes.items():
-        xs = [r.safe["safe_s"] * 1e3 for r in rs if r.safe.get("safe_s") is not None]
-        sp = [r.safe["spindle_stopped_s"] * 1e3 for r in rs if r.safe.get("spindle_stopped_s") is not None]
-        if xs:
-            lines.append(f"| {k} | {len(xs)} | {statistics.median(xs):.0f} | {_pct(xs, 0.99):.0f} | {max(xs):.0f} | "
-                         f"{statistics.median(sp):.0f} |" if sp else f"| {k} | {len(xs)} | {statistics.median(xs):.0f} | "
-                         f"{_pct(xs, 0.99):.0f} | {max(xs):.0f} | – |")
+    lines += _time_to_safe(run)
     twice = sum(1 for r in run for n in r.drilled.values() if n > 1)
     silent = sum(1 for r in run for f in r.failures if "skipped silently" in f)
     lines += ["", f"Holes drilled twice over the whole matrix: **{twice}**; nutplate holes skipped silently: "
@@ -140,6 +124,47 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
             seen.add((r.fault, r.why_not))
             lines.append(f"- `{r.fault}`: {r.why_not} ({', '.join(x.state for x in results if x.fault == r.fault and not x.applicable)})")
     path.write_text("\n".join(lines) + "\n")
+
+
+def _time_to_safe(run: list[CellResult]) -> list[str]:
+    """The time-to-safe section: per fault, with what bounds it (``harness.faults.matrix.reaction``), and the
+    issue's figure — p99 over the cells where the device or the operator reports the fault at once."""
+    from harness.faults.matrix import IMMEDIATE, reaction
+
+    st = {s.name: s for s in STATES + BOUNDARIES}
+    fa = {f.name: f for f in FAULTS}
+    lines = ["", "## Time from the fault to the safe state (fakes' truth)", "",
+             "Safe: the arm standing still, the feed not advancing and the spindle's run order off (the unit's "
+             "control word with no fault latched: a faulted unit stops its spindle by itself). What bounds each "
+             "fault is `harness.faults.matrix.reaction`: *immediate* where the device or the operator reports it "
+             "at once (the issue's p99 ≤ 200 ms applies), *watchdog* where it is seen only when a watchdog "
+             "expires (the devices do not allow faster), *step finishes* where the policy lets the step under "
+             "way end (the drill cycle is ~2 s).", ""]
+    groups: dict[str, list[tuple[float, float | None, str]]] = {}
+    kinds: dict[str, list[float]] = {}
+    for r in run:
+        x = r.safe.get("safe_s") if r.safe else None
+        if x is None or r.state not in st:
+            continue
+        kind, why = reaction(st[r.state], fa[r.fault])
+        groups.setdefault(f"{r.fault}|{kind}|{why}", []).append((x * 1e3, r.safe.get("spindle_stopped_s"), r.state))
+        kinds.setdefault(kind, []).append(x * 1e3)
+    for kind, xs in kinds.items():
+        lines.append(f"- **{kind}**: {len(xs)} cells, median {statistics.median(xs):.0f} ms, p99 "
+                     f"{_pct(xs, 0.99):.0f} ms, max {max(xs):.0f} ms" +
+                     (" (target p99 ≤ 200 ms)" if kind == IMMEDIATE else ""))
+    lines += ["", "| fault | bound | what bounds it | cells | median ms | p99 ms | max ms (state) | "
+              "spindle spun down, median ms |", "|---|---|---|---|---|---|---|---|"]
+    for key in sorted(groups, key=lambda k: ([f.name for f in FAULTS].index(k.split("|")[0]), k)):
+        fault, kind, why = key.split("|", 2)
+        rows = groups[key]
+        xs = [v for v, _, _ in rows]
+        sp = [v * 1e3 for _, v, _ in rows if v is not None]
+        worst = max(rows)
+        lines.append(f"| `{fault}` | {kind} | {why} | {len(xs)} | {statistics.median(xs):.0f} | "
+                     f"{_pct(xs, 0.99):.0f} | {worst[0]:.0f} ({worst[2]}) | "
+                     f"{f'{statistics.median(sp):.0f}' if sp else '–'} |")
+    return lines
 
 
 def _commit() -> str:

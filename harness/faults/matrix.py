@@ -32,7 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["STATES", "FAULTS", "State", "Fault", "Expected", "NotApplicable", "expected", "cells",
+__all__ = ["STATES", "FAULTS", "State", "Fault", "Expected", "NotApplicable", "expected", "reaction", "cells",
            "ENGAGED", "CI_SAMPLE"]
 
 
@@ -212,6 +212,49 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
                     "clear the cause, reset" + ("; unwind once the unit is back" if held else
                                                 "; unwind if the tool went in before the fault was seen"
                                                 if held is None else ""))
+
+
+#: how soon the safe state can follow a fault (:func:`reaction`)
+IMMEDIATE, WATCHDOG, CYCLE = "immediate", "watchdog", "step finishes"
+
+
+def reaction(state: State, fault: Fault) -> tuple[str, str]:
+    """How soon the safe state (arm still, feed not advancing, spindle's run order off) can follow ``fault``
+    in ``state``: ``(IMMEDIATE, why)`` where the device or the operator reports it at once — the issue's
+    p99 ≤ 200 ms applies there; ``(WATCHDOG, which)`` where it is seen only when a watchdog expires (the
+    figures of ``harness.demo.LOADED_HOST`` on the rig); ``(CYCLE, why)`` where the policy of
+    :func:`expected` lets the step under way finish (the drill cycle is ~2 s on the fake unit)."""
+    drilling = state.leaf == "drilling" and not state.name.endswith("@entry")
+    n = fault.name
+    if n in ("operator.pause", "operator.stop"):
+        return CYCLE, "taken at the next safe point by design"
+    if n == "host.loop_stall":
+        return CYCLE, "rides through: the job goes on"
+    if n == "drill.no_breakthrough":
+        return CYCLE, "judged when the feed reaches depth"
+    if n == "host.disk_full":
+        return CYCLE, "seen at the journal's next write (the ends of a step)"
+    if n == "host.sigkill":
+        return WATCHDOG, "the devices' own: the drill unit's comm timeout (3 s on the rig), the mandrel's heartbeat consumer"
+    if n in ("arm.link_dropped", "arm.frozen", "arm.reboot"):
+        if drilling:
+            return CYCLE, "the arm stands still while drilling: the cycle may finish first"
+        return WATCHDOG, "the arm driver's state timeout (robot.state_timeout_s, 3 s on the rig) or a closed socket"
+    if n in ("drill.comm_timeout", "drill.link_lost"):
+        return WATCHDOG, "drill.link_timeout_s (5 s on the rig), then the unit's own comm timeout"
+    if n in ("mandrel.heartbeat_lost", "mandrel.link_lost"):
+        if drilling:
+            return CYCLE, "the mandrel holds its clamp by itself: the cycle may finish first"
+        return WATCHDOG, "heartbeat_misses × heartbeat_period_s (4 s on the rig) or mandrel.pdo_timeout_s"
+    if n == "drill.overcurrent" and state.name in ("drilling.breakthrough", "drilling.feed_back"):
+        return CYCLE, "past the breakthrough a blunt drill cuts nothing: it trips at the next hole"
+    if n == "camera.flood":
+        return CYCLE, "the driver drops what it cannot take: the job goes on"
+    if n == "camera.hang":
+        return WATCHDOG, "camera.liveness_timeout_s (5 s on the rig)"
+    if n == "camera.tracker_lost":
+        return WATCHDOG, "the tracker's reacquire timeout"
+    return IMMEDIATE, "the device reports it, or the operator or host orders it"
 
 
 def cells(with_camera: bool = False) -> list[tuple[State, Fault, Expected | NotApplicable]]:

@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["ToolSample", "ArmSample", "TruthRecorder", "Limits"]
+__all__ = ["ToolSample", "ArmSample", "TruthRecorder", "Limits", "drill_sample", "mandrel_sample"]
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ class ToolSample:
     t: float
     rpm: float | None = None
     feed_m: float | None = None
-    spindle_cmd: bool | None = None  # the unit's control word: run bit
+    spindle_cmd: bool | None = None  # the unit's run order: the control word's run and enable bits, no fault
     drill_fault: int | None = None
     position_m: float | None = None
     expansion: float | None = None
@@ -77,6 +77,22 @@ class _Series:
     def between(self, t0: float, t1: float) -> list[Any]:
         i, j = bisect.bisect_left(self.t, t0), bisect.bisect_right(self.t, t1)
         return self.v[i:j]
+
+
+def drill_sample(s: dict[str, Any]) -> ToolSample:
+    """One drill-unit status of the fake's hook channel as a sample.  The unit runs its spindle on the run
+    and enable bits unless it is in fault (its fault reaction stops the spindle and refuses writes), so a
+    run bit left in the control word of a faulted unit orders nothing."""
+    ctrl, fault = int(s["control"]), int(s["fault"] or 0)
+    return ToolSample(float(s.get("now", time.monotonic())), rpm=float(s["rpm"]), feed_m=float(s["feed_pos_m"]),
+                      spindle_cmd=ctrl & 3 == 3 and not fault, drill_fault=fault)
+
+
+def mandrel_sample(s: dict[str, Any]) -> ToolSample:
+    """One mandrel-unit status of the fake's hook channel as a sample."""
+    return ToolSample(float(s.get("now", time.monotonic())), position_m=float(s["position_m"]),
+                      expansion=float(s["expansion"]), clamp_n=float(s["clamp_force_n"]),
+                      mandrel_fault=int(s["fault"] or 0), mode=None if s.get("mode") is None else int(s["mode"]))
 
 
 class TruthRecorder:
@@ -124,14 +140,8 @@ class TruthRecorder:
                 self._note(f"{name} truth: {exc!r}")
                 self._stop.wait(0.2)
                 continue
-            t = float(s.get("now", time.monotonic()))
-            if name == "drill":
-                sample = ToolSample(t, rpm=float(s["rpm"]), feed_m=float(s["feed_pos_m"]),
-                                    spindle_cmd=bool(int(s["control"]) & 2), drill_fault=int(s["fault"] or 0))
-            else:
-                sample = ToolSample(t, position_m=float(s["position_m"]), expansion=float(s["expansion"]),
-                                    clamp_n=float(s["clamp_force_n"]), mandrel_fault=int(s["fault"] or 0),
-                                    mode=None if s.get("mode") is None else int(s["mode"]))
+            sample = (drill_sample if name == "drill" else mandrel_sample)(s)
+            t = sample.t
             with self._lock:
                 series.add(t, sample)
 
