@@ -171,7 +171,8 @@ class CanopenMandrel:
         # python-can's socketcand connect retries for 10 s and then waits for the greeting without a timeout:
         # bound it here (a stuck worker thread ends when the peer closes)
         try:
-            await asyncio.wait_for(asyncio.to_thread(self._open), c.connect_timeout_s)
+            async with asyncio.timeout(c.connect_timeout_s):  # not wait_for (gh-86296)
+                await asyncio.to_thread(self._open)
         except asyncio.TimeoutError:
             raise DeviceTimeout(f"{self.name}: CAN {c.interface}/{c.channel}"
                                 f"{f' at {c.host}:{c.port}' if c.host else ''} did not open within "

@@ -38,7 +38,8 @@ class TimedConnect:
         if timeout is None:
             await self.driver.connect()
         else:
-            await asyncio.wait_for(self.driver.connect(), timeout)
+            async with asyncio.timeout(timeout):  # not wait_for: 3.11's can swallow a cancellation
+                await self.driver.connect()
 
     async def close(self) -> None:
         await self.driver.close()

@@ -191,7 +191,8 @@ class CellController:
             leaf = chart.leaf
             try:
                 if "abort" in chart.accepts():
-                    await asyncio.wait_for(chart.send("abort", reason="daemon shutting down"), timeout)
+                    async with asyncio.timeout(timeout):  # not wait_for (gh-86296)
+                        await chart.send("abort", reason="daemon shutting down")
                 deadline = time.monotonic() + timeout
                 while chart.leaf == "stopping" and time.monotonic() < deadline:
                     await asyncio.sleep(0.01)
@@ -450,7 +451,8 @@ class CellController:
                 if not dev.health.connected:
                     await self.supervisor.connect(name)
                 elif dev.health.fault and hasattr(dev, "reset_fault"):
-                    await asyncio.wait_for(dev.reset_fault(), t)
+                    async with asyncio.timeout(t):  # not wait_for (gh-86296)
+                        await dev.reset_fault()
             except asyncio.CancelledError:
                 raise
             except Exception as exc:  # noqa: BLE001 — reported to the operator as the reason

@@ -48,7 +48,8 @@ class StepContext:
     async def stop_arm(self, why: str) -> None:
         """Decelerate the arm to a stop (bounded); a controller that stopped it itself is fine."""
         try:
-            await asyncio.wait_for(self.arm.stop(), self.settings.safe_stop_s)
+            async with asyncio.timeout(self.settings.safe_stop_s):  # not wait_for (gh-86296)
+                await self.arm.stop()
         except ProtectiveStop:
             pass
         except Exception as exc:  # noqa: BLE001 — a failing stop is logged; the caller goes on making safe

@@ -105,7 +105,8 @@ class DeviceSupervisor:
         except Exception:  # noqa: BLE001 — a fresh start; nothing to close is fine
             pass
         # the driver honours its own timeout; this bound is the backstop against one that hangs
-        await asyncio.wait_for(dev.connect(t), 1.5 * t + 0.5)
+        async with asyncio.timeout(1.5 * t + 0.5):  # not wait_for: 3.11's can swallow a cancellation
+            await dev.connect(t)
         if name == "arm":
             loop = asyncio.get_running_loop()
             deadline = loop.time() + self.first_state_timeout_s
@@ -119,7 +120,8 @@ class DeviceSupervisor:
         failed: dict[str, str] = {}
         for name, dev in self.devices.items():
             try:
-                await asyncio.wait_for(dev.close(), timeout)
+                async with asyncio.timeout(timeout):  # not wait_for (gh-86296)
+                    await dev.close()
             except Exception as exc:  # noqa: BLE001 — shutdown goes on
                 failed[name] = describe_failure(exc)
         return failed

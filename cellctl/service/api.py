@@ -218,7 +218,8 @@ class OperatorApi:
             await asyncio.wait(list(self._connections), timeout=2.0)
         if self._server is not None:
             try:
-                await asyncio.wait_for(self._server.wait_closed(), 2.0)
+                async with asyncio.timeout(2.0):  # not wait_for: 3.11's can swallow a cancellation
+                    await self._server.wait_closed()
             except asyncio.TimeoutError:
                 pass
         self._unlink_own_socket()
@@ -265,7 +266,8 @@ class OperatorApi:
             async with lock:
                 writer.write(encode(message))
                 # a client that does not read holds only its own connection, and not for ever
-                await asyncio.wait_for(writer.drain(), cfg.idle_timeout_s)
+                async with asyncio.timeout(cfg.idle_timeout_s):  # not wait_for (gh-86296)
+                    await writer.drain()
 
         conn = _Conn(peer, send, TokenBucket(cfg.requests_per_s, cfg.request_burst),
                      TokenBucket(cfg.commands_per_s, max(1.0, cfg.commands_per_s)))
@@ -281,7 +283,8 @@ class OperatorApi:
                 try:
                     # a watcher is kept alive by its notifications; any other client must send a request
                     timeout = None if conn.watchers else cfg.idle_timeout_s
-                    line = await asyncio.wait_for(reader.readline(), timeout)
+                    async with asyncio.timeout(timeout):  # not wait_for (gh-86296)
+                        line = await reader.readline()
                 except asyncio.TimeoutError:
                     self.counters["idle_closed"] += 1
                     self._log_throttled("info", "idle", "idle connection closed", idle_s=cfg.idle_timeout_s,
@@ -507,7 +510,8 @@ class OperatorApi:
         try:
             while True:
                 try:
-                    note = await asyncio.wait_for(sub.get(), self.cfg.keepalive_s)
+                    async with asyncio.timeout(self.cfg.keepalive_s):  # not wait_for (gh-86296)
+                        note = await sub.get()
                     params = note.as_dict()
                 except asyncio.TimeoutError:  # silence is not death: the watcher knows the daemon is alive
                     params = {"kind": "keepalive", "t": round(time.time(), 6)}

@@ -355,8 +355,8 @@ class Daemon:
             self.notifier.stopping(f"stopping from {controller.state}")
             self.log.info("stopping", state=controller.state)
             try:
-                await asyncio.wait_for(controller.close(timeout=self.options.shutdown_timeout_s / 2),
-                                       self.options.shutdown_timeout_s)
+                async with asyncio.timeout(self.options.shutdown_timeout_s):  # not wait_for (gh-86296)
+                    await controller.close(timeout=self.options.shutdown_timeout_s / 2)
             except asyncio.TimeoutError:
                 self.log.error("safe stop did not finish in time", timeout=self.options.shutdown_timeout_s)
                 code = EXIT_FAILED

@@ -217,7 +217,8 @@ class JobIntake:
                 raise IntakeFailed("the job intake's worker had died (it is replaced)") from None
             limit = self.time_limit_s + 2.0 + self.spawn_allowance_s
             try:
-                out = await asyncio.wait_for(asyncio.wrap_future(fut), limit)
+                async with asyncio.timeout(limit):  # not wait_for (gh-86296)
+                    out = await asyncio.wrap_future(fut)
             except asyncio.TimeoutError:
                 self.counters["failed"] += 1
                 await asyncio.to_thread(self._kill)

@@ -53,7 +53,7 @@ from cryptography.x509.oid import ExtendedKeyUsageOID
 from cellctl.config.opcua import OpcUaConfig
 from cellctl.fsm.controller import CellController, InvalidParams, Refused
 from cellctl.fsm.job import JobError, parse_job
-from cellctl.journal import Journal
+from cellctl.journal import Journal, JournalUnwritable
 from cellctl.foundation.logging import get_logger
 
 from . import OpcUaStartError
@@ -155,7 +155,8 @@ class OpcUaService:
         self._thread = threading.Thread(target=self._side.thread_main, args=(ready,), name="opcua", daemon=True)
         self._thread.start()
         try:
-            await asyncio.wait_for(asyncio.wrap_future(ready), 120.0)
+            async with asyncio.timeout(120.0):  # not wait_for (gh-86296)
+                await asyncio.wrap_future(ready)
         except OpcUaStartError:
             self._sub.close()
             raise
@@ -230,13 +231,25 @@ class OpcUaService:
         try:
             result = await self.controller.command(method, params)
         except Refused as exc:
-            self.journal.record_command(method, logged, None, f"refused: {exc.reason}")
+            self._record(method, logged, f"refused: {exc.reason}")
             raise
         except InvalidParams as exc:
-            self.journal.record_command(method, logged, None, f"invalid: {exc}")
+            self._record(method, logged, f"invalid: {exc}")
             raise
-        self.journal.record_command(method, logged, None, "ok")
+        self._record(method, logged, "ok")
         return result
+
+    def _record(self, method: str, logged: dict[str, Any], outcome: str) -> None:
+        """A command into the journal; when the journal cannot write, the record waits in its backlog (or,
+        the backlog full, is logged in full as not kept) and the cell faults — never raised to the client
+        (the command itself was carried out or refused already)."""
+        try:
+            self.journal.record_command(method, logged, None, outcome)
+        except JournalUnwritable as exc:
+            if not exc.kept:
+                self.log.error("command record not kept: the journal's backlog is full", method=method,
+                               outcome=outcome, params=str(logged)[:2000])
+            self.controller.journal_failed(exc)
 
     async def job_record(self, job_id: int) -> dict[str, Any] | None:
         return self.journal.job(job_id)

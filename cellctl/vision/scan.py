@@ -239,7 +239,8 @@ async def localize_scan(data: ScanData, executor: concurrent.futures.Executor | 
         rest = replace(data, events=np.zeros(0, dtype=EVENT_BATCH_DTYPE))
         fut = loop.run_in_executor(ex, _worker_localize, shm.name, n, rest)
         try:
-            model = await asyncio.wait_for(fut, timeout)
+            async with asyncio.timeout(timeout):  # not wait_for (gh-86296)
+                model = await fut
         except asyncio.TimeoutError:
             raise ScanFailed(f"scan: localization did not finish within {timeout:g} s") from None
         except concurrent.futures.process.BrokenProcessPool as exc:
