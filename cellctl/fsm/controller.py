@@ -784,6 +784,7 @@ class CellController:
         interrupted = task is not None and (not task.done() or task.cancelled() or task.exception() is not None)
         if interrupted and task is not asyncio.current_task():
             assert task is not None
+            self._step_token += 1  # what the cancelled step still raises is stale (see _step_done)
             task.cancel()
             await asyncio.wait([task], timeout=self.settings.safe_stop_s)
         if b is None:
@@ -813,6 +814,12 @@ class CellController:
         exc = task.exception()
         if exc is None:
             self.send(event, token=token, measured=task.result())
+        elif token != self._step_token and not isinstance(exc, JournalUnwritable):
+            # the step's state was already left (a pause, a safety stop): the error came from its cancellation
+            # (a move refused by a controller that had just stopped the arm) and is not a fault of the state the
+            # cell is in now; a device really in fault is reported by the supervision
+            self.log.warning("a step left already ended with an error", step=behaviour.kind,
+                             error=f"{type(exc).__name__}: {exc}")
         elif isinstance(exc, ProtectiveStop):
             self.send("protective_stop", reason=safety_stop_reason(self.arm.state) or f"robot stop: {exc}")  # refined by the state stream
         elif isinstance(exc, JournalUnwritable):  # the step's own record (a hole's state before it acts)

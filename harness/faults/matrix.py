@@ -10,7 +10,8 @@ does.
 What a fault must lead to is written as rules over fault classes and state groups, so that the table
 reads as the cell's policy:
 
-* a device that faults or goes silent → ``fault``, the job ``failed``; the step's safe exit runs; the tool
+* a device that faults or goes silent → ``fault``, the job ``failed`` (or ``completed`` when a silent device
+  is seen only by a watchdog that outlasts the job's last steps: the cell faults after it); the step's safe exit runs; the tool
   is taken out of the hole automatically when the drill and the mandrel units can still be commanded,
   else the operator unwinds it (``cellctl unwind``) once the unit is back (a silent drill unit holds the
   clamp: its spindle and feed are not known to be stopped and home);
@@ -208,7 +209,10 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
         # the next hole): the cycle may finish before the fault is seen (robot.state_timeout_s, the next
         # write, mandrel.pdo_timeout_s / its heartbeat) — then the hole is drilled
         hole_after_fault = ("needs_inspection", "drilled")
-    return Expected(("fault",), "failed", hole_after_fault, None if held is None else not held,
+    # seen after a watchdog near the job's end (drill.link_timeout_s 5 s on the rig; the return home is
+    # shorter): the job may complete first, and the cell faults after it
+    job = "failed|completed" if held is None and state.name in ("retracting", "homing") else "failed"
+    return Expected(("fault",), job, hole_after_fault, None if held is None else not held,
                     "clear the cause, reset" + ("; unwind once the unit is back" if held else
                                                 "; unwind if the tool went in before the fault was seen"
                                                 if held is None else ""))

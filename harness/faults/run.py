@@ -311,7 +311,7 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
             if exp.hole is not None and res.hole_state not in exp.hole:
                 res.failures.append(f"hole {h['ref']}{h['side']:+d} is {res.hole_state}, expected "
                                     f"{' or '.join(exp.hole)}")
-        if exp.job not in ("completed", "completed|failed") and res.job_status != exp.job and exp.settle != ("*",):
+        if exp.job != "completed" and res.job_status not in exp.job.split("|") and exp.settle != ("*",):
             res.failures.append(f"job {res.job_status}, expected {exp.job}")
 
     # the journal cannot write (its disk full): what it holds is checked once the way back has written it

@@ -278,6 +278,44 @@ async def test_an_emergency_stop_suspends_the_job_too(cell):
     assert not arm.moving
 
 
+class _StoppedByItsController(FakeArm):
+    """A controller that stopped the arm by itself: only the state stream shows the stop, and the move under
+    way, cancelled by the pause, ends with the controller's refusal (the fault matrix's homing × e-stop)."""
+
+    def _check(self) -> None:
+        if self.health.fault:
+            raise ArmFault(self.health.fault)
+
+    def protective_stop(self, on: bool = True) -> None:
+        self.safety_status_bits, self.safety_mode = ((1 << 2), 3) if on else (0, 1)
+
+    async def _move(self, target, speed) -> None:
+        try:
+            await super()._move(target, speed)
+        except asyncio.CancelledError:
+            raise ArmFault("arm: move_joints was not accepted by the controller") from None
+
+
+async def test_a_step_that_raises_while_a_safety_stop_cancels_it_leaves_the_job_paused(cell):
+    arm = _StoppedByItsController(HOME, speed=0.5)
+    ctl = await cell(arm=arm)
+    job_id = (await ctl.command("start", {"job": motion_job(1, delta=0.2)}))["job_id"]
+    await until(lambda: arm.moving, 2.0, "motion")
+    task = ctl._step_task
+    arm.protective_stop(True)
+    await until(lambda: ctl.state == "paused", 2.0, "paused by the state stream")
+    await until(lambda: task is not None and task.done(), 2.0, "the cancelled step ended")
+    assert isinstance(task.exception(), ArmFault)  # what it raised on its way out
+    await asyncio.sleep(0)  # its done-callback has run
+    assert ctl.state == "paused", ctl.status()["reason"]
+    assert not ctl.journal.job(job_id)["faults"]
+    arm.protective_stop(False)
+    await until(lambda: ctl.cause_cleared(), 2.0, "cause cleared")
+    await ctl.command("resume", {})
+    await until(lambda: ctl.state == "idle", 5.0, "job end")
+    assert ctl.journal.job(job_id)["status"] == "completed"
+
+
 # -- the drilling job's hole sub-machine: safe points and safe exits, with fake step classes -----------------
 
 class _Tool:
