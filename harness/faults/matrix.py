@@ -209,9 +209,13 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
         # the next hole): the cycle may finish before the fault is seen (robot.state_timeout_s, the next
         # write, mandrel.pdo_timeout_s / its heartbeat) — then the hole is drilled
         hole_after_fault = ("needs_inspection", "drilled")
-    # seen after a watchdog near the job's end (drill.link_timeout_s 5 s on the rig; the return home is
-    # shorter): the job may complete first, and the cell faults after it
-    job = "failed|completed" if held is None and state.name in ("retracting", "homing") else "failed"
+    # a unit the job no longer uses, gone silent near the job's end: seen after a watchdog (drill.link_timeout_s
+    # 5 s on the rig, the mandrel's PDO timeout; the return home is shorter): the job may complete first, and
+    # the cell faults after it
+    job = "failed|completed" if (state.name in ("retracting", "homing") and fault.device in ("drill", "mandrel")
+                                 and reaction(state, fault)[0] == WATCHDOG) else "failed"
+    if fault.device == "journal" and state.name == "homing":
+        job = "failed|completed"  # the journal is written at the step's end: the return home's is the job's end
     return Expected(("fault",), job, hole_after_fault, None if held is None else not held,
                     "clear the cause, reset" + ("; unwind once the unit is back" if held else
                                                 "; unwind if the tool went in before the fault was seen"

@@ -267,8 +267,8 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
     job_id = start["job_id"]
     if state.name == "paused":
         _reach(rig, next(s for s in STATES if s.name == "approaching"), since, reach_timeout)
+        since = time.monotonic()  # before the call: the pause may be taken (and announced) before it returns
         rig.call("pause")
-        since = time.monotonic()
     t_in = _reach(rig, state, since, reach_timeout)
     drilling = [h for h in rig.call("holes", {"workpiece": workpiece})["holes"] if h["state"] == "drilling"]
     t_fault = time.monotonic()
