@@ -80,6 +80,7 @@ class ChartHooks(Protocol):
     def tool_safe(self) -> bool: ...
     def at_safe_point(self) -> bool: ...
     def step_is_current(self, token: int | None) -> bool: ...
+    def fault_is_current(self, token: int | None = None) -> bool: ...  # no token (not a step's): True
     def cause_cleared(self) -> bool: ...
     def needs_reconnect(self) -> bool: ...
     def transition_taken(self, source: str, target: str, event: str | None, kwargs: dict[str, Any],
@@ -185,8 +186,12 @@ class CellChart(StateChart):
     protective_stop = job.to(paused) | homing.to(idle)
     stopped = stopping.to(idle)
     reset = fault.to(idle, cond="cause_cleared") | fault.to(starting, cond="needs_reconnect")
-    fault_detected = (starting.to(fault) | idle.to(fault) | homing.to(fault) | job.to(fault)
-                      | paused.to(fault) | stopping.to(fault) | fault.to(None))
+    # a step's own failure carries its token: one that arrives after its state was left (queued behind a
+    # safety stop that paused the job) is stale and ignored; supervision's faults carry none
+    fault_detected = (starting.to(fault, cond="fault_is_current") | idle.to(fault, cond="fault_is_current")
+                      | homing.to(fault, cond="fault_is_current") | job.to(fault, cond="fault_is_current")
+                      | paused.to(fault, cond="fault_is_current") | stopping.to(fault, cond="fault_is_current")
+                      | fault.to(None))
     error_execution = (starting.to(fault) | idle.to(fault) | homing.to(fault) | job.to(fault)
                        | paused.to(fault) | stopping.to(fault) | fault.to(None))
 

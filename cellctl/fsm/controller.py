@@ -567,6 +567,9 @@ class CellController:
     def step_is_current(self, token: int | None = None) -> bool:
         return token is not None and token == self._step_token
 
+    def fault_is_current(self, token: int | None = None) -> bool:
+        return token is None or token == self._step_token
+
     def cause_cleared(self) -> bool:
         return self.supervisor.cause() is None
 
@@ -825,12 +828,15 @@ class CellController:
         elif isinstance(exc, JournalUnwritable):  # the step's own record (a hole's state before it acts)
             self.journal_failed(exc)
         elif isinstance(exc, DeviceError):
-            fault = self.supervisor.check() or DeviceFaulted(
-                _DEVICE_OF_MODULE.get(type(exc).__module__, behaviour.kind), str(exc))
-            self.send_fault(fault)
+            fault = self.supervisor.check()
+            if fault is not None:  # a device really in fault: whatever the state
+                self.send_fault(fault)
+            else:
+                self.send("fault_detected", device=_DEVICE_OF_MODULE.get(type(exc).__module__, behaviour.kind),
+                          reason=str(exc), token=token)
         else:
             self.send("fault_detected", device="controller",
-                      reason=f"step {behaviour.kind} failed: {type(exc).__name__}: {exc}")
+                      reason=f"step {behaviour.kind} failed: {type(exc).__name__}: {exc}", token=token)
 
     async def _stopping(self) -> None:
         if not self.tool_safe():

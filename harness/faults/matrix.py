@@ -157,6 +157,11 @@ def expected(state: State, fault: Fault) -> Expected | NotApplicable:
         if fault.name in ("operator.stop", "operator.abort"):
             return Expected(("idle",), "stopped" if fault.name == "operator.stop" else "aborted", None, True,
                             "none: the job ends", notes=("held at a safe point: the tool is out",))
+    if state.name == "paused" and fault.name == "host.disk_full":
+        # nothing is written while the job is held: the full disk is met at the journal's next write (resume;
+        # the matrix frees it first, so the job goes on without a record lost)
+        return Expected(("paused",), "paused", None, True, "none while paused; free the disk before resuming",
+                        completes=True, notes=("nothing is written while paused",))
     k = fault.kind
     if k == "operator":
         if fault.name == "operator.abort":
@@ -241,7 +246,7 @@ def reaction(state: State, fault: Fault) -> tuple[str, str]:
     if n == "drill.no_breakthrough":
         return CYCLE, "judged when the feed reaches depth"
     if n == "host.disk_full":
-        return CYCLE, "seen at the journal's next write (the ends of a step)"
+        return CYCLE, "seen at the journal's next write (the ends of a step; none while paused)"
     if n == "host.sigkill":
         return WATCHDOG, "the devices' own: the drill unit's comm timeout (3 s on the rig), the mandrel's heartbeat consumer"
     if n in ("arm.link_dropped", "arm.frozen", "arm.reboot"):

@@ -197,10 +197,21 @@ def _reach(rig: FaultRig, state: State, since: float, timeout: float) -> float:
     raise NotReached(f"{state.name} not reached in {timeout:g} s (last state {rig.watch.leaf})")
 
 
-def _wait_settled(rig: FaultRig, exp: Expected, since: float, timeout: float) -> tuple[str | None, float | None]:
+#: how long a cell that is expected to stay where it was (paused) is watched for another state
+STAY_S = 5.0
+
+
+def _wait_settled(rig: FaultRig, exp: Expected, since: float, timeout: float,
+                  stays: str | None = None) -> tuple[str | None, float | None]:
+    """The state the cell settles in after the fault at ``since`` and when; a cell already in ``stays``
+    (paused) that is expected there settles by staying in it for :data:`STAY_S` (no time: it never left)."""
     deadline = time.monotonic() + timeout
     want = exp.settle
     while time.monotonic() < deadline:
+        stayed = (stays is not None and (stays in want or "*" in want) and time.monotonic() - since > STAY_S
+                  and rig.watch.leaf == stays and rig.watch.first_after(since, ("idle", "fault", "stopping")) is None)
+        if stayed:
+            return stays, None
         if "*" in want:
             e = rig.watch.first_after(since, ("idle", "fault", "paused"))
         else:
@@ -282,7 +293,8 @@ def _run(rig: FaultRig, state: State, fault: Fault, exp: Expected, index: int, r
         if st.get("recovered"):
             res.notes.append(f"recovered at start-up: {st['recovered']}")
     else:
-        res.settled, t_settled = _wait_settled(rig, exp, t_fault, 120.0)
+        res.settled, t_settled = _wait_settled(rig, exp, t_fault, 120.0,
+                                               stays=state.leaf if state.name == "paused" else None)
         res.detect_s = None if t_settled is None else round(t_settled - t_fault, 3)
     if "*" not in exp.settle and res.settled not in exp.settle:
         res.failures.append(f"settled in {res.settled}, expected {' or '.join(exp.settle)}")

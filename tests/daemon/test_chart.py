@@ -316,6 +316,24 @@ async def test_a_step_that_raises_while_a_safety_stop_cancels_it_leaves_the_job_
     assert ctl.journal.job(job_id)["status"] == "completed"
 
 
+async def test_a_steps_failure_queued_behind_a_safety_stop_is_stale_but_a_device_fault_is_not(cell):
+    """The order the matrix's homing × e-stop found: the state stream's stop and the step's refused move are
+    sent in the same instant; the chart takes the stop first (paused), then the step's failure, whose state
+    was left — ignored.  A fault of the supervision (no step token) still faults the paused cell."""
+    arm = FakeArm(HOME, speed=0.5)
+    ctl = await cell(arm=arm)
+    job_id = (await ctl.command("start", {"job": motion_job(1, delta=0.2)}))["job_id"]
+    await until(lambda: arm.moving, 2.0, "motion")
+    token = ctl._step_token
+    ctl.send("protective_stop", reason="robot emergency stop (safety_mode 7)")
+    ctl.send("fault_detected", device="arm", reason="arm: move_joints was not accepted", token=token)
+    await until(lambda: ctl.state == "paused", 2.0, "paused")
+    await until(lambda: not [t for t in ctl._tasks if t.get_name().startswith("send-")], 2.0, "events taken")
+    assert ctl.state == "paused" and not ctl.journal.job(job_id)["faults"]
+    ctl.send("fault_detected", device="arm", reason="RTDE link: no state for 3 s")
+    await until(lambda: ctl.state == "fault", 2.0, "a device fault while paused")
+
+
 # -- the drilling job's hole sub-machine: safe points and safe exits, with fake step classes -----------------
 
 class _Tool:
