@@ -84,6 +84,9 @@ class WorkerSettings:
 
 Job = Generator[None, None, Any]
 
+#: how long a refused command waits for the state stream to say why (a safety stop shows a cycle or two late)
+REFUSAL_SETTLE_S = 0.05
+
 
 class ArmWorker:
     def __init__(self, settings: WorkerSettings, cmd_conn, state_conn):
@@ -227,7 +230,7 @@ class ArmWorker:
         op0 = before.operationId()
         self._sent = True
         if not started():
-            raise self.failure(what)
+            raise (yield from self.refused(what))
         deadline = time.monotonic() + budget
         seen = False
         while True:
@@ -246,6 +249,16 @@ class ArmWorker:
                 raise WorkerError(f"{what} did not finish within {budget:.1f} s")
         q = self.state["q"]
         return {"q": q.tolist()}
+
+    def refused(self, what: str) -> Job:
+        """Why the controller did not accept ``what``: it refuses at once when a safety stop (or the script's
+        end) comes, while the state stream shows it a cycle or two later — so fresh states are read for up
+        to :data:`REFUSAL_SETTLE_S` before the refusal is classified (the fault matrix's return home × e-stop
+        faulted the cell on a "not accepted" that was the e-stop)."""
+        deadline = time.monotonic() + REFUSAL_SETTLE_S
+        while not self.stopped_reason() and self.state.get("program_running") and time.monotonic() < deadline:
+            yield
+        return self.failure(what)
 
     def failure(self, what: str) -> WorkerError:
         reason = self.stopped_reason()
@@ -326,7 +339,7 @@ class ArmWorker:
             v = np.concatenate([R @ v[:3], R @ v[3:]])
         self._sent = True
         if not self.c.speedL(v.tolist(), acceleration, 0.0):
-            raise self.failure("speed_linear")
+            raise (yield from self.refused("speed_linear"))
         self.reply(rid, True, {"twist_base": v.tolist()})
         while True:
             yield
@@ -417,7 +430,7 @@ class ArmWorker:
         direction = v[:3] / speed
         yield from self.free()
         if not self.c.speedL(v.tolist(), acceleration, 0.0):
-            raise self.failure("move_until_contact")
+            raise (yield from self.refused("move_until_contact"))
         deadline = time.monotonic() + timeout_s
         while True:
             yield
@@ -454,7 +467,7 @@ class ArmWorker:
         yield from self.ensure_program()
         ok = yield from self.run_blocking(self.c.zeroFtSensor)
         if not ok:
-            raise self.failure("zero_force_sensor")
+            raise (yield from self.refused("zero_force_sensor"))
 
     def job_unlock_protective_stop(self) -> Job:
         def unlock() -> str:

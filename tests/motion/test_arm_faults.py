@@ -174,3 +174,43 @@ async def test_a_stop_with_the_interlock_set_and_the_worker_gone_is_an_arm_fault
     arm.interlock = ToolInterlock(mandrel=None)
     with pytest.raises(ArmFault, match="is not connected"):
         await arm._request("stop", check=False)
+
+
+
+@pytest.mark.parametrize("bits, words", [(1 << 7, "emergency stop"), (1 << 2, "protective stop")])
+def test_a_refusal_waits_for_the_state_stream_to_say_it_was_a_safety_stop(bits, words):
+    """The controller refuses a move at once when a safety stop comes; its state stream shows the stop a
+    cycle or two later.  The worker reads fresh states before it classifies the refusal, so the move ends
+    as ``Stopped`` (ProtectiveStop: the job pauses), not a "not accepted" error that faults the cell — the
+    fault matrix's return home × e-stop.  The worker's job is driven cycle by cycle here, its states
+    scripted (no controller)."""
+    from cellctl.drivers import ur_worker
+
+    w = ur_worker.ArmWorker.__new__(ur_worker.ArmWorker)
+    w.host, w.state = "127.0.0.1", {"safety_bits": 0, "safety_mode": 1, "program_running": True}
+    job = w.refused("move_joints")
+    next(job)  # cycle 1: the stream still says normal
+    next(job)  # cycle 2
+    w.state = {"safety_bits": bits, "safety_mode": 7 if bits & ur_worker.EMERGENCY_BITS else 3,
+               "program_running": False}
+    with pytest.raises(StopIteration) as done:
+        next(job)
+    assert isinstance(done.value.value, ur_worker.Stopped) and words in str(done.value.value)
+
+
+def test_a_refusal_with_no_stop_in_sight_is_said_after_the_settling_time():
+    from cellctl.drivers import ur_worker
+
+    w = ur_worker.ArmWorker.__new__(ur_worker.ArmWorker)
+    w.host, w.state = "127.0.0.1", {"safety_bits": 0, "safety_mode": 1, "program_running": True}
+    t0 = time.monotonic()
+    err = None
+    job = w.refused("move_joints")
+    while err is None:
+        try:
+            next(job)
+            time.sleep(0.002)
+        except StopIteration as done:
+            err = done.value
+    assert time.monotonic() - t0 >= ur_worker.REFUSAL_SETTLE_S
+    assert type(err) is ur_worker.WorkerError and "not accepted" in str(err)
