@@ -48,6 +48,8 @@ class EventSource(Protocol):
 
     # optional: ``camera_now_us`` (int), the camera time up to which ``events_until`` has delivered; the
     # server's blind hook dates its background events by it (without it: one packet interval per packet)
+    # optional: ``skip_until(elapsed_s)``, called when the stream is unfrozen: a camera back from a hang sends
+    # what it sees from then on (without it: what it saw while frozen follows at once)
 
 
 class RecordingSource:
@@ -59,6 +61,11 @@ class RecordingSource:
         self.t0_us = int(self.ts[0]) if t0_us is None and len(events) else int(t0_us or 0)
         self._pos = 0
         self.camera_now_us = self.t0_us
+
+    def skip_until(self, elapsed_s: float) -> None:
+        """Back from a hang: what was recorded in between is not sent."""
+        self.camera_now_us = max(self.camera_now_us, self.t0_us + int(elapsed_s * 1e6))
+        self._pos = max(self._pos, int(np.searchsorted(self.ts, self.camera_now_us, side="left")))
 
     def events_until(self, elapsed_s: float) -> NDArray:
         self.camera_now_us = max(self.camera_now_us, self.t0_us + int(elapsed_s * 1e6))
@@ -132,13 +139,23 @@ class LiveSimulatorSource:
         ep = self.sim.camera_epoch_us
         return ep + int(round(self.sim.t * 1e6 * (1.0 + 1e-6 * self.clock_drift_ppm)))
 
-    def _skip(self, target: float) -> None:
+    def skip_until(self, elapsed_s: float) -> None:
+        """The camera comes back from a hang (the server's freeze hook): it sends what it sees from now on,
+        not what it saw while hung — the simulator jumps to ``elapsed_s`` (no events for the time between)."""
+        target = elapsed_s * self.speed
+        if target > self.sim.t:
+            self._skip(target, why="the stream was frozen")
+
+    def _skip(self, target: float, why: str | None = None) -> None:
         t_from = self.sim.t
         skipped = self.sim.skip_to(target)
         lag = self.lag
         lag.skipped_s += skipped
         lag.skips += 1
         lag.last_skip_at_s = target
+        if why is not None:
+            _log.warning("fakes.davis: %s: skipped camera time %.3f-%.3f s (no events for it)", why, t_from, target)
+            return
         self._skipped_since_log += skipped
         now = time.monotonic()
         if self._logged_at is None or now - self._logged_at >= self.log_every_s:
@@ -468,6 +485,7 @@ class DvStreamServer:
         start = time.monotonic()
         self.start_monotonic = start
         k = 0
+        was_frozen = False
         while not self._stop.is_set():
             k += 1
             due = start + k * self.packet_interval_s
@@ -477,7 +495,13 @@ class DvStreamServer:
             now = time.monotonic()
             self.stats.max_lag_s = max(self.stats.max_lag_s, now - due)
             if self._frozen.is_set():
+                was_frozen = True
                 continue
+            if was_frozen:  # a camera back from a hang sends what it sees now, not a backlog of the hang
+                was_frozen = False
+                skip = getattr(self.source, "skip_until", None)
+                if skip is not None:
+                    skip(now - start)
             while self._inject:
                 self._broadcast(self._inject.pop(0), 0, injected=True)
             parts = []

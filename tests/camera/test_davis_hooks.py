@@ -211,3 +211,34 @@ async def test_garbage_is_a_stream_fault_and_drop_ends_the_stream_then_a_reader_
     cam3 = cameras(make_config({"kind": "network", "port": fake.port}, liveness_timeout_s=1.0))
     await cam3.open()
     assert len(await _take(cam3, lambda k: k >= 2_000, 5.0)) >= 2_000 and cam3.fault is None
+
+
+async def test_a_camera_back_from_a_hang_sends_what_it_sees_now_not_a_backlog(servers, cameras):
+    """Unfrozen, the stream goes on from the camera's present: the frozen span is a gap in the timestamps
+    (a real camera that hung does not deliver seconds of old events at once; the fault matrix's restarted
+    scan after a hang localized on events 5 s late and found no hole)."""
+    rng = np.random.default_rng(4)
+    n = 600_000
+    ev = np.zeros(n, dtype=EVENT_DTYPE)
+    ev["timestamp"] = 1_000_000 + np.sort(rng.integers(0, 30_000_000, n))  # 20 k/s for 30 s
+    ev["x"], ev["y"] = rng.integers(0, 346, n), rng.integers(0, 260, n)
+    srv = servers(RecordingSource(ev))
+    cam = cameras(make_config({"kind": "network", "port": srv.port}, liveness_timeout_s=5.0))
+    await cam.open()
+    before = await _take(cam, lambda k: k >= 2_000, 5.0)
+    assert len(before) >= 2_000
+    srv.freeze(True)
+    t_frozen = time.monotonic()
+    await _take(cam, lambda k: False, 0.3)  # what was on its way before the freeze
+    while time.monotonic() - t_frozen < 1.0:  # the hang lasts a known second (measured, not hoped for)
+        await _take(cam, lambda k: False, 0.1)
+    srv.freeze(False)
+    t_back = time.monotonic()
+    after = await _take(cam, lambda k: k >= 2_000, 5.0)
+    after = after[after["t_host"] >= t_back]
+    assert len(after) >= 1_000
+    last_before_us = int(before["timestamp"][-1])
+    gap_s = (int(after["timestamp"][0]) - last_before_us) * 1e-6
+    hung_s = t_back - t_frozen
+    assert gap_s >= hung_s - 0.35, (gap_s, hung_s)  # without the skip: ~0 (the backlog follows at once)
+    assert cam.counters.dropped_non_monotonic == 0
