@@ -253,14 +253,21 @@ def reaction(state: State, fault: Fault) -> tuple[str, str]:
         if drilling:
             return CYCLE, "the arm stands still while drilling: the cycle may finish first"
         return WATCHDOG, "the arm driver's state timeout (robot.state_timeout_s, 3 s on the rig) or a closed socket"
-    if n in ("drill.comm_timeout", "drill.link_lost"):
-        return WATCHDOG, "drill.link_timeout_s (5 s on the rig), then the unit's own comm timeout"
+    if n == "drill.link_lost":
+        return WATCHDOG, ("nothing reaches the unit: its own comm timeout stops the spindle (comm_timeout_ms, 3 s on "
+                          "the rig, 0.5 s in config/cell.yaml)")
+    if n == "drill.comm_timeout":
+        return WATCHDOG, ("a hung unit keeps its spindle as it was until it answers again (the fake's hang lasts "
+                          "until the way back); seen after drill.link_timeout_s (5 s on the rig); on a cell only "
+                          "the unit's hardware watchdog or the e-stop circuit stops it")
     if n in ("mandrel.heartbeat_lost", "mandrel.link_lost"):
         if drilling:
             return CYCLE, "the mandrel holds its clamp by itself: the cycle may finish first"
         return WATCHDOG, "heartbeat_misses × heartbeat_period_s (4 s on the rig) or mandrel.pdo_timeout_s"
     if n == "drill.overcurrent" and state.name in ("drilling.breakthrough", "drilling.feed_back"):
         return CYCLE, "past the breakthrough a blunt drill cuts nothing: it trips at the next hole"
+    if n == "drill.overcurrent" and state.name == "drilling.spindle_up":
+        return CYCLE, "a blunt drill trips only once it cuts: from the feed's entry into the material"
     if n == "camera.flood":
         return CYCLE, "the driver drops what it cannot take: the job goes on"
     if n == "camera.hang":
