@@ -64,13 +64,14 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
     lines += [
              "| state | " + " | ".join(f"`{f}`" for f in faults) + " |",
              "|---|" + "---|" * len(faults)]
-    exists = {(c[0].name, c[1].name) for c in cells(cam)}
+    exists = {(c[0].name, c[1].name): c[2] for c in cells(cam)}
     for s in states:
         row = []
         for f in faults:
             r = by.get((s, f))
-            row.append("–" if (s, f) not in exists else " " if r is None else "·" if not r.applicable else
-                       "✓" if r.passed else "✗")
+            na = isinstance(exists.get((s, f)), NotApplicable)  # from the table itself: a part run by --cells
+            row.append("–" if (s, f) not in exists else "·" if na or (r is not None and not r.applicable) else
+                       " " if r is None else "✓" if r.passed else "✗")
         lines.append(f"| {s} | " + " | ".join(row) + " |")
     lines += ["", "## What each fault must lead to (`harness.faults.matrix.expected`)", "",
               "In a state with the tool out (approaching) and with the spindle in the material (drilling.feeding):", "",
@@ -118,11 +119,12 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
               "- the DAVIS346 on USB: the camera fake is the DV network stream (hang, flood, garbage, a dark "
               "scene); a USB disconnect is not modelled.",
               "", "## Not applicable", ""]
-    seen = set()
-    for r in results:
-        if not r.applicable and (r.fault, r.why_not) not in seen:
-            seen.add((r.fault, r.why_not))
-            lines.append(f"- `{r.fault}`: {r.why_not} ({', '.join(x.state for x in results if x.fault == r.fault and not x.applicable)})")
+    why: dict[tuple[str, str], list[str]] = {}
+    for st, fa, e in cells(cam):  # from the table itself (a part run by --cells lists only applicable cells)
+        if isinstance(e, NotApplicable):
+            why.setdefault((fa.name, e.why), []).append(st.name)
+    for (fault, text), where in why.items():
+        lines.append(f"- `{fault}`: {text} ({', '.join(where)})")
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -153,6 +155,15 @@ def _time_to_safe(run: list[CellResult]) -> list[str]:
         lines.append(f"- **{kind}**: {len(xs)} cells, median {statistics.median(xs):.0f} ms, p99 "
                      f"{_pct(xs, 0.99):.0f} ms, max {max(xs):.0f} ms" +
                      (" (target p99 ≤ 200 ms)" if kind == IMMEDIATE else ""))
+        if kind == IMMEDIATE:  # the arm's own controlled stop is part of the time where it was moving
+            for label, moving in (("the arm still at the fault", False),
+                                  ("the arm moving at the fault (its controlled stop included)", True)):
+                ys = [x * 1e3 for r in run if r.safe and (x := r.safe.get("safe_s")) is not None
+                      and r.state in st and (st[r.state].phase == "moving") is moving
+                      and reaction(st[r.state], fa[r.fault])[0] == IMMEDIATE]
+                if ys:
+                    lines.append(f"  - {label}: {len(ys)} cells, median {statistics.median(ys):.0f} ms, p99 "
+                                 f"{_pct(ys, 0.99):.0f} ms, max {max(ys):.0f} ms")
     lines += ["", "| fault | bound | what bounds it | cells | median ms | p99 ms | max ms (state) | "
               "spindle spun down, median ms |", "|---|---|---|---|---|---|---|---|"]
     for key in sorted(groups, key=lambda k: ([f.name for f in FAULTS].index(k.split("|")[0]), k)):
