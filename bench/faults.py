@@ -4,7 +4,7 @@
 ``python bench/faults.py`` runs every applicable cell of ``harness.faults.matrix`` (the camera's states and
 faults with ``--camera``, on the fake cell with the camera and the vision job) on one fake cell kept up
 across cells (rebuilt when a cell cannot bring it back), prints each cell's result as it ends, and writes
-``docs/faults.md`` (the table, the time-to-safe distribution per fault class, the holes drilled twice or
+``docs/faults.md`` (the table, the time to safe per fault with what bounds it, the holes drilled twice or
 skipped silently) and the raw results as JSON (``bench/out/faults.json``).  ``--states`` / ``--faults``
 (names or prefixes), ``--skip`` and ``--cells STATE/FAULT …`` run a part (its table goes to a temp file unless
 ``--out``); ``--table-from A.json B.json`` writes the table from parts run separately.  ``--rigs`` (2) fake
