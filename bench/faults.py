@@ -52,7 +52,12 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
              "watchdogs of `harness.demo.LOADED_HOST`), scored with the fakes' ground truth, which the daemon never",
              "sees. The expected outcomes are the table `harness.faults.matrix.expected`.", "",
              f"Run: {meta['when']}; {meta['duration_min']:.1f} min in all, load {meta['load']}; "
-             f"{len(run)} cells run, **{len(passed)} passed**, {len(results) - len(run)} not applicable.", "",
+             f"{len(run)} cells run, **{len(passed)} passed**, "
+             f"{sum(isinstance(e, NotApplicable) for *_, e in cells(cam))} not applicable.", "",
+             *([f"A later part's result replaces an earlier one's: {len(meta['rerun'])} cells failed in an "
+                f"earlier part and were run again after the fix or the corrected expectation (the failures and "
+                f"fixes: issue 19's closing notes): " + ", ".join(f"{a} × {b}" for a, b in meta["rerun"]) + ".", ""]
+               if meta.get("rerun") else []),
              "Legend: ✓ passed, ✗ failed (the failures are listed below), · not applicable (why below), blank: not run, "
              "– no such cell (at a state's boundary only the operator's commands are injected).",
              ""]
@@ -192,6 +197,7 @@ def _commit() -> str:
 def _table_from(a: argparse.Namespace) -> int:
     """docs/faults.md from parts of the matrix run separately (each part's run is listed)."""
     cellmap: dict[tuple[str, str], CellResult] = {}
+    failed_before: set[tuple[str, str]] = set()  # failed in an earlier part, run again in a later one
     metas = []
     for path in a.table_from:
         doc = json.loads(Path(path).read_text())
@@ -200,7 +206,10 @@ def _table_from(a: argparse.Namespace) -> int:
                             "load": "?", "commit": "?"}, "results": doc}
         metas.append(doc["meta"])
         for d in doc["results"]:
-            cellmap[(d["state"], d["fault"])] = CellResult(**d)
+            key = (d["state"], d["fault"])
+            if key in cellmap and cellmap[key].applicable and not cellmap[key].passed:
+                failed_before.add(key)
+            cellmap[key] = CellResult(**d)
     order = {(s.name, f.name): i for i, (s, f, _) in enumerate(cells(True))}
     results = sorted(cellmap.values(), key=lambda r: order.get((r.state, r.fault), 1 << 30))
     meta = {"when": "; ".join(f"{m['when']} ({m['cells']} cells, {m['duration_min']:.0f} min, load {m['load']}, "
@@ -208,6 +217,7 @@ def _table_from(a: argparse.Namespace) -> int:
                                f"{'camera rig' if m.get('camera') else 'nominal rig'}, commit {m.get('commit')})"
                                for m in metas),
             "duration_min": sum(m["duration_min"] for m in metas), "load": "see each part",
+            "rerun": sorted(failed_before),
             "camera": any(m.get("camera") for m in metas)}
     write_table(results, Path(a.out or REPO / "docs" / "faults.md"), meta)
     print(f"{sum(r.passed for r in results)}/{sum(r.applicable for r in results)} cells passed; table in "
@@ -250,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_term)
     t0 = time.monotonic()
     load0 = os.getloadavg()[0]
+    commit0 = _commit()  # at the start: a daemon restarted during the run runs the tree as it is then
     results: list[CellResult] = []
     tmp = Path(tempfile.mkdtemp(prefix="cellctl-faults-"))
     lock = threading.Lock()
@@ -319,7 +330,8 @@ def main(argv: list[str] | None = None) -> int:
         results.sort(key=lambda r: next((order[i] for i, s, f, _ in indexed if s.name == r.state and f.name == r.fault), 0))
         meta = {"when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "duration_min": (time.monotonic() - t0) / 60,
                 "load": f"{load0:.1f}–{os.getloadavg()[0]:.1f}", "rigs": rigs_made[0], "parallel": a.rigs,
-                "camera": a.camera, "cells": len(results), "commit": _commit()}
+                "camera": a.camera, "cells": len(results),
+                "commit": commit0 if commit0 == (c1 := _commit()) else f"{commit0} (at the end: {c1})"}
         Path(a.json).write_text(json.dumps({"meta": meta, "results": [r.as_dict() for r in results]}, indent=1,
                                            default=str))
         write_table(results, Path(a.out), meta)
