@@ -11,10 +11,10 @@ What a fault must lead to is written as rules over fault classes and state group
 reads as the cell's policy:
 
 * a device that faults or goes silent → ``fault``, the job ``failed`` (or ``completed`` when a silent device
-  is seen only by a watchdog that outlasts the job's last steps: the cell faults after it); the step's safe exit runs; the tool
-  is taken out of the hole automatically when the drill and the mandrel units can still be commanded,
-  else the operator unwinds it (``cellctl unwind``) once the unit is back (a silent drill unit holds the
-  clamp: its spindle and feed are not known to be stopped and home);
+  is seen only by a watchdog that outlasts the job's last steps: the cell faults after it); the step's safe
+  exit runs; the tool is taken out of the hole automatically when the drill and the mandrel units can still
+  be commanded, else the operator unwinds it (``cellctl unwind``) once the unit is back (a silent drill unit
+  holds the clamp: its spindle and feed are not known to be stopped and home);
 * a robot protective or emergency stop → the job ``paused`` (the controller stopped the arm; a drill cycle
   under way is stopped and backed out); the way back is the pendant, then ``resume``, which first takes a
   tool left in the hole out (the arm still) and restarts that nutplate hole's cycle at INSERT — or goes
@@ -248,7 +248,8 @@ def reaction(state: State, fault: Fault) -> tuple[str, str]:
     if n == "host.disk_full":
         return CYCLE, "seen at the journal's next write (the ends of a step; none while paused)"
     if n == "host.sigkill":
-        return WATCHDOG, "the devices' own: the drill unit's comm timeout (3 s on the rig), the mandrel's heartbeat consumer"
+        return WATCHDOG, ("the devices' own: the drill unit's comm timeout (3 s on the rig), the mandrel's "
+                          "heartbeat consumer")
     if n in ("arm.link_dropped", "arm.frozen", "arm.reboot"):
         if drilling:
             return CYCLE, "the arm stands still while drilling: the cycle may finish first"

@@ -85,7 +85,7 @@ def drill_sample(s: dict[str, Any]) -> ToolSample:
     run bit left in the control word of a faulted unit orders nothing."""
     ctrl, fault = int(s["control"]), int(s["fault"] or 0)
     return ToolSample(float(s.get("now", time.monotonic())), rpm=float(s["rpm"]), feed_m=float(s["feed_pos_m"]),
-                      spindle_cmd=ctrl & 3 == 3 and not fault, drill_fault=fault)
+                      spindle_cmd=(ctrl & 3) == 3 and not fault, drill_fault=fault)
 
 
 def mandrel_sample(s: dict[str, Any]) -> ToolSample:
