@@ -79,7 +79,8 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
                        " " if r is None else "✓" if r.passed else "✗")
         lines.append(f"| {s} | " + " | ".join(row) + " |")
     lines += ["", "## What each fault must lead to (`harness.faults.matrix.expected`)", "",
-              "In a state with the tool out (approaching) and with the spindle in the material (drilling.feeding):", "",
+              "In a state with the tool out (approaching) and with the spindle in the material (drilling.feeding); "
+              "the camera's faults in the states that use it (scanning, aligning):", "",
               "| fault | state | settles in | job | the hole being drilled | tool out by itself | way back |",
               "|---|---|---|---|---|---|---|"]
     from harness.faults.matrix import expected
@@ -87,14 +88,14 @@ def write_table(results: list[CellResult], path: Path, meta: dict) -> None:
     for f in FAULTS:
         if f.name not in faults:
             continue
-        for sname in ("approaching", "drilling.feeding"):
+        for sname in (("scanning", "aligning") if f.device == "camera" else ("approaching", "drilling.feeding")):
             st = next(x for x in STATES if x.name == sname)
             e = expected(st, f)
             if isinstance(e, NotApplicable):
                 lines.append(f"| `{f.name}` | {sname} | · not applicable: {e.why} | | | | |")
             else:
                 lines.append(f"| `{f.name}` | {sname} | {' or '.join(e.settle).replace('*', 'the job ends')} | "
-                             f"{e.job} | {' or '.join(e.hole) if e.hole else '–'} | "
+                             f"{e.job.replace('|', ' or ')} | {' or '.join(e.hole) if e.hole else '–'} | "
                              f"{ {True: 'yes', False: 'no: cellctl unwind', None: 'either'}[e.tool_auto_unwound]} | "
                              f"{e.way_back} |")
     lines += _time_to_safe(run)
