@@ -123,8 +123,13 @@ async def test_killing_the_fake_is_detected_within_the_link_timeout(own_drill_fa
         await await_until(lambda: u.health.fault, 2, "link fault")
         dt = u.fault_seen_at - t_kill
         assert dt <= 0.15 + 0.05, dt  # the watchdog checks every poll period; scheduling slack
-        assert "no valid answer" in u.health.fault and not u.health.connected
-        with pytest.raises(DrillFault, match="link lost"):
+        # either arm of the link watchdog: no answer, or — the fake's process starved on a loaded host just
+        # before the kill, its last answers carrying a heartbeat that had stopped counting — a stuck unit
+        # (the fresh-clone CI of 2026-12-15 16:32 saw the second)
+        fault = u.health.fault
+        assert ("no valid answer" in fault or "heartbeat register stopped counting" in fault), fault
+        assert not u.health.connected
+        with pytest.raises(DrillFault, match="link lost|firmware stuck"):
             await u.drill(DEPTH, FEED, SPEED)
     finally:
         await u.close()
