@@ -46,7 +46,9 @@ async def test_full_cycle_extend_expand_clamp_release_retract(mandrel, mandrel_f
     assert st.clamp_force_n < 2.0 and not st.expanded and st.collapsed
     # the fake's truth: the expander is fully closed before release() returns — the old driver returned as
     # soon as it was no longer fully open and drew the pin out with it half open (the fault matrix saw it)
-    assert mandrel_fake.hooks("status")["expansion"] == 0.0
+    # (collapsed in the fake's terms: ≤ 0.001, what its 0x2003 reads as 0; the exact 0.0 of an earlier version
+    # failed on a fresh-clone CI when the status poll caught the last step of the closing ramp)
+    assert mandrel_fake.hooks("status")["expansion"] <= 0.001
     r = await mandrel.retract()
     assert r.position_m == pytest.approx(0.0, abs=2e-5)
     assert mandrel.health.fault is None
