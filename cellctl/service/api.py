@@ -529,15 +529,7 @@ class OperatorApi:
         return answer
 
     def _record(self, method: str, params: Any, peer: Any, outcome: str) -> None:
-        """A command into the journal; when the journal cannot write, the record waits in its backlog (or,
-        the backlog full, is logged in full as not kept) and the cell faults — never raised to the peer."""
-        try:
-            self.journal.record_command(method, params, peer, outcome)
-        except JournalUnwritable as exc:
-            if not exc.kept:
-                self.log.error("command record not kept: the journal's backlog is full", method=method,
-                               outcome=outcome, peer=peer, params=_bounded(str(params)))
-            self.controller.journal_failed(exc)
+        journal_command(self.journal, self.controller, self.log, method, params, peer, outcome)
 
     def _journal_refusal(self, method: str, params: dict[str, Any], peer: Peer, outcome: str) -> None:
         """A refused or invalid command goes to the journal like any other — but of a peer repeating one
@@ -585,6 +577,20 @@ class OperatorApi:
 
 
 MAX_ISSUES = 20  # of a refused job in the reply and the journal (a 10 000-waypoint job may have 10 000)
+
+
+def journal_command(journal: Journal, controller: CellController, log: Any, method: str, params: Any, peer: Any,
+                    outcome: str) -> None:
+    """A command into the journal (the operator socket's and OPC UA's); when the journal cannot write, the
+    record waits in its backlog (or, the backlog full, is logged in full as not kept) and the cell faults —
+    never raised to the client (the command itself was carried out or refused already)."""
+    try:
+        journal.record_command(method, params, peer, outcome)
+    except JournalUnwritable as exc:
+        if not exc.kept:
+            log.error("command record not kept: the journal's backlog is full", method=method, outcome=outcome,
+                      peer=peer, params=_bounded(str(params)))
+        controller.journal_failed(exc)
 
 
 def _bounded(text: str, limit: int = 4000) -> str:

@@ -53,10 +53,11 @@ from cryptography.x509.oid import ExtendedKeyUsageOID
 from cellctl.config.opcua import OpcUaConfig
 from cellctl.fsm.controller import CellController, InvalidParams, Refused
 from cellctl.fsm.job import JobError, parse_job
-from cellctl.journal import Journal, JournalUnwritable
+from cellctl.journal import Journal
 from cellctl.foundation.logging import get_logger
 
 from . import OpcUaStartError
+from .api import journal_command
 from .nodesets import Namespaces, load_nodesets
 from .orders import ACTIVE, FINAL, STATES, JobOrder, OrderError, OrderStore
 
@@ -240,16 +241,7 @@ class OpcUaService:
         return result
 
     def _record(self, method: str, logged: dict[str, Any], outcome: str) -> None:
-        """A command into the journal; when the journal cannot write, the record waits in its backlog (or,
-        the backlog full, is logged in full as not kept) and the cell faults — never raised to the client
-        (the command itself was carried out or refused already)."""
-        try:
-            self.journal.record_command(method, logged, None, outcome)
-        except JournalUnwritable as exc:
-            if not exc.kept:
-                self.log.error("command record not kept: the journal's backlog is full", method=method,
-                               outcome=outcome, params=str(logged)[:2000])
-            self.controller.journal_failed(exc)
+        journal_command(self.journal, self.controller, self.log, method, logged, None, outcome)
 
     async def job_record(self, job_id: int) -> dict[str, Any] | None:
         return self.journal.job(job_id)
