@@ -150,6 +150,7 @@ def _time_to_safe(run: list[CellResult]) -> list[str]:
              "way end (the drill cycle is ~2 s).", ""]
     groups: dict[str, list[tuple[float, float | None, str]]] = {}
     kinds: dict[str, list[float]] = {}
+    immediate: dict[bool, list[float]] = {False: [], True: []}  # by the arm moving at the fault
     for r in run:
         x = r.safe.get("safe_s") if r.safe else None
         if x is None or r.state not in st:
@@ -157,6 +158,8 @@ def _time_to_safe(run: list[CellResult]) -> list[str]:
         kind, why = reaction(st[r.state], fa[r.fault])
         groups.setdefault(f"{r.fault}|{kind}|{why}", []).append((x * 1e3, r.safe.get("spindle_stopped_s"), r.state))
         kinds.setdefault(kind, []).append(x * 1e3)
+        if kind == IMMEDIATE:
+            immediate[st[r.state].phase == "moving"].append(x * 1e3)
     for kind, xs in kinds.items():
         lines.append(f"- **{kind}**: {len(xs)} cells, median {statistics.median(xs):.0f} ms, p99 "
                      f"{_pct(xs, 0.99):.0f} ms, max {max(xs):.0f} ms" +
@@ -164,9 +167,7 @@ def _time_to_safe(run: list[CellResult]) -> list[str]:
         if kind == IMMEDIATE:  # the arm's own controlled stop is part of the time where it was moving
             for label, moving in (("the arm still at the fault", False),
                                   ("the arm moving at the fault (its controlled stop included)", True)):
-                ys = [x * 1e3 for r in run if r.safe and (x := r.safe.get("safe_s")) is not None
-                      and r.state in st and (st[r.state].phase == "moving") is moving
-                      and reaction(st[r.state], fa[r.fault])[0] == IMMEDIATE]
+                ys = immediate[moving]
                 if ys:
                     lines.append(f"  - {label}: {len(ys)} cells, median {statistics.median(ys):.0f} ms, p99 "
                                  f"{_pct(ys, 0.99):.0f} ms, max {max(ys):.0f} ms")
